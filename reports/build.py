@@ -26,6 +26,7 @@ class Report:
     :class:`~reports.numbers.Num` shown, in order), ``sections`` (id -> present), ``timings_s``."""
 
     html: str
+    print_html: str
     figures: tuple
     numbers: tuple
     sections: dict
@@ -98,12 +99,15 @@ def render_run(run) -> Report:
            ("provenance", "Provenance", True)]
     imu_grade = next((r["value"] for r in scen["imu"] if r["key"] == "grade"), None)
     t2 = time.perf_counter()
-    html = environment().get_template("run.html.j2").render(
-        version=__version__, css=css(), s=scen, f=fl, e=er, b=bu, c=ch, n=notes, prov=prov,
-        headline=head, absent=run.absent, toc=toc, fignum=fignum, imu_grade=imu_grade,
-        built_utc=_utc_now(), metrics_sha256=run.metrics_sha256 or "n/a")
+    template = environment().get_template("run.html.j2")
+    ctx = dict(version=__version__, css=css(), s=scen, f=fl, e=er, b=bu, c=ch, n=notes, prov=prov,
+               headline=head, absent=run.absent, toc=toc, fignum=fignum, imu_grade=imu_grade,
+               built_utc=_utc_now(), metrics_sha256=run.metrics_sha256 or "n/a")
+    html = template.render(**ctx, print_mode=False)
+    print_html = template.render(**ctx, print_mode=True)
     tm["html"] = time.perf_counter() - t2
-    return Report(html=html, figures=tuple(figures), numbers=tuple(led.items), sections=sections, timings_s=tm)
+    return Report(html=html, print_html=print_html, figures=tuple(figures), numbers=tuple(led.items),
+                  sections=sections, timings_s=tm)
 
 
 def html_to_pdf(html: str) -> bytes:
@@ -121,7 +125,10 @@ def html_to_pdf(html: str) -> bytes:
     return weasyprint.HTML(string=html, url_fetcher=fetcher).write_pdf()
 
 
-def write_outputs(html: str, figures, out_dir: Path, pdf: bool = True, stem: str = "report") -> tuple[Path, Path | None]:
+def write_outputs(html: str, figures, out_dir: Path, pdf: bool = True, stem: str = "report",
+                  print_html: str | None = None) -> tuple[Path, Path | None]:
+    """Write ``<stem>.html``, the figures' PNGs and (``pdf``) ``<stem>.pdf`` made from
+    ``print_html`` (the print rendering of the same report; default: ``html``)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     assets = out_dir / f"{stem}_assets"
     assets.mkdir(exist_ok=True)
@@ -132,7 +139,7 @@ def write_outputs(html: str, figures, out_dir: Path, pdf: bool = True, stem: str
     for f in figures:
         atomic_write_bytes(assets / f"{f.key}.png", f.png)
     html_path = atomic_write_text(out_dir / f"{stem}.html", html)
-    pdf_path = atomic_write_bytes(out_dir / f"{stem}.pdf", html_to_pdf(html)) if pdf else None
+    pdf_path = atomic_write_bytes(out_dir / f"{stem}.pdf", html_to_pdf(print_html or html)) if pdf else None
     return html_path, pdf_path
 
 
@@ -152,7 +159,8 @@ def build_run_report(run_dir, manifest: dict | None = None, out_dir=None, pdf: b
     t_load = time.perf_counter() - t0
     rep = render_run(run)
     t1 = time.perf_counter()
-    html_path, pdf_path = write_outputs(rep.html, rep.figures, Path(out_dir) if out_dir else run.path, pdf)
+    html_path, pdf_path = write_outputs(rep.html, rep.figures, Path(out_dir) if out_dir else run.path, pdf,
+                                        print_html=rep.print_html)
     rep.timings_s.update(load=t_load, write_pdf=time.perf_counter() - t1,
                          total=time.perf_counter() - t0)
     return (html_path, pdf_path, rep) if return_report else (html_path, pdf_path)

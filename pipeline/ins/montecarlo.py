@@ -220,7 +220,8 @@ def consistency(mc: MonteCarloResult, cov_t_s: np.ndarray, cov_sigma: np.ndarray
     (``n`` = 8 or 9 model states, the first ``n`` of :data:`STATES`), at ``checkpoints``
     evenly spaced epochs after the start.  States whose covariance σ is 0 at a checkpoint are
     not tested there (ratio NaN)."""
-    from scipy import stats
+    from scipy.special import gammaincinv, gammainccinv, ndtri  # scipy.stats costs ~0.5 s to import
+
     n = cov_sigma.shape[1]
     N = mc.used
     if N < 2:
@@ -239,9 +240,10 @@ def consistency(mc: MonteCarloResult, cov_t_s: np.ndarray, cov_sigma: np.ndarray
         mz = np.where(sig > 0, mean / (sig / np.sqrt(N)), 0.0)
     m = max(1, int(np.isfinite(ratio).sum()))
     alpha = (1.0 - confidence) / m
-    lo = float(np.sqrt(stats.chi2.ppf(alpha / 2, N - 1) / (N - 1)))
-    hi = float(np.sqrt(stats.chi2.ppf(1 - alpha / 2, N - 1) / (N - 1)))
-    zmax = float(stats.norm.ppf(1 - alpha / 2))
+    k = 0.5 * (N - 1)  # chi-square quantiles with N − 1 dof: 2·P⁻¹(k, q), each tail exactly
+    lo = float(np.sqrt(2.0 * gammaincinv(k, alpha / 2) / (N - 1)))
+    hi = float(np.sqrt(2.0 * gammainccinv(k, alpha / 2) / (N - 1)))
+    zmax = float(-ndtri(alpha / 2))
     ratio_f = np.where(np.isfinite(ratio), ratio, 1.0)  # untested entries pass
     return Consistency(mc.mechanization, STATES[:n], tc, ratio_f, (lo, hi), mz, zmax, confidence, N)
 
@@ -300,15 +302,21 @@ def single_source_cases() -> dict:
     }
 
 
-def linear_vs_nonlinear(imu: im.ImuIncrements, mechanization: str, config: InsConfig) -> dict:
+def linear_vs_nonlinear(imu: im.ImuIncrements, mechanization: str, config: InsConfig, sm=None) -> dict:
     """Each :func:`single_source_cases` source through the nonlinear replica and the linear
-    model of the same system: per state, max |nonlinear − linear| / peak |linear|."""
+    model of the same system: per state, max |nonlinear − linear| / peak |linear|.
+
+    ``sm``: the covariance analysis' step model of ``imu.truth``, reused when it is of this
+    replica's model (then the check covers the very steps the covariance σ was propagated on);
+    otherwise fixed 1 s steps are built here."""
     from pipeline.model import covariance as cv
     from pipeline.model.error_model import Kinematics
 
     model = config.model_config(mechanization)
     n = model.states
-    sm = cv.step_model(Kinematics.from_trajectory(imu.truth), imu.truth.t_s, model, 1.0)
+    if not (sm is not None and sm.config == model and sm.index[-1] == len(imu.truth.t_s) - 1
+            and np.array_equal(sm.t_s, imu.truth.t_s[sm.index])):
+        sm = cv.step_model(Kinematics.from_trajectory(imu.truth), imu.truth.t_s, model, 1.0)
     out = {}
     for case, (src, values, kw, x0) in single_source_cases().items():
         t, xl, idx = linear_mean(imu.truth, model, src, values, x0=x0, sm=sm)

@@ -93,7 +93,7 @@ def stage_montecarlo(ctx) -> None:
             {"name": f"Monte Carlo {mech}: largest |sample mean| (≤ bound)", "unit": "σ/√N",
              "value": float(np.abs(cons.mean_z).max()), "bound": cons.z_max, "pass": bool(cons.mean_ok.all())},
         ]
-        lvn = M.linear_vs_nonlinear(imu, mech, cfg)
+        lvn = M.linear_vs_nonlinear(imu, mech, cfg, ctx.records.get("covariance_step_model"))
         ctx.metrics.setdefault("linear_vs_nonlinear", {})[mech] = lvn
         worst = max(lvn.values(), key=lambda d: d["worst_rel_of_peak"])
         checks.append({"name": f"linear vs nonlinear {mech}: worst state of the single-source cases "

@@ -26,6 +26,7 @@ Pipeline (data flows one way):
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -515,8 +516,10 @@ class CovarianceResult:
 
     ``sigma (M, n)``: σ of every navigation state (units ``units``); ``sigma_aug (M, a)``: of
     the augmented states (``aug_labels``); ``P_nav (M, n, n)``; ``sigma_pos_ned_m (M, 3)``
-    (down = NaN for the 8-state model); ``sigma_h_m`` (DRMS, sqrt(σ_N² + σ_E²)), ``sigma_v_m``,
-    ``cep_m`` (M,); ``sigma_vel_mps (M, 3)``; ``sigma_tilt_rad (M, 3)``.
+    (down = NaN for the 8-state model); ``sigma_h_m`` (DRMS, sqrt(σ_N² + σ_E²)), ``sigma_v_m``
+    (M,); ``P_NE_m2 (M, 2, 2)``: horizontal position covariance in metres; ``cep_m`` (M,),
+    computed from it when first asked for (the error budget's parts never need it);
+    ``sigma_vel_mps (M, 3)``; ``sigma_tilt_rad (M, 3)``.
     """
 
     t_s: np.ndarray
@@ -529,12 +532,17 @@ class CovarianceResult:
     sigma_pos_ned_m: np.ndarray
     sigma_h_m: np.ndarray
     sigma_v_m: np.ndarray
-    cep_m: np.ndarray
+    P_NE_m2: np.ndarray
     sigma_vel_mps: np.ndarray
     sigma_tilt_rad: np.ndarray
     config: ModelConfig
     step_s: float
     meta: dict = field(default_factory=dict)
+
+    @functools.cached_property
+    def cep_m(self) -> np.ndarray:
+        """Circular error probable history (m): :func:`cep` of ``P_NE_m2``."""
+        return cep(self.P_NE_m2)
 
     @property
     def drift_rate_nmi_h(self) -> float:
@@ -605,7 +613,7 @@ def _result(sm: StepModel, aug: Augmented, Pn, var, step_s) -> CovarianceResult:
         t_s=sm.t_s, state_names=sm.config.state_names, units=STATE_UNITS[:n], sigma=sig,
         aug_labels=aug.labels[n:], sigma_aug=np.sqrt(np.maximum(var[:, n:], 0.0)), P_nav=Pn,
         sigma_pos_ned_m=pos, sigma_h_m=np.hypot(pos[:, 0], pos[:, 1]), sigma_v_m=pos[:, 2],
-        cep_m=cep(P_NE), sigma_vel_mps=sig[:, 0:3], sigma_tilt_rad=sig[:, 5:8],
+        P_NE_m2=P_NE, sigma_vel_mps=sig[:, 0:3], sigma_tilt_rad=sig[:, 5:8],
         config=sm.config, step_s=step_s)
 
 
