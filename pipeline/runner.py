@@ -9,6 +9,7 @@ skipped with the reason.  ``run.json`` is written last, so an interrupted run ne
 from __future__ import annotations
 
 import hashlib
+import os
 import platform
 import sys
 import time
@@ -121,11 +122,22 @@ STAGES: list[tuple[str, Callable[[RunContext], None]]] = [
 ]
 
 
+#: stage -> hook run as soon as the truth is flown, starting that stage's work in the background
+#: (the stage itself, at its turn, collects it)
+EARLY_STARTS: dict[str, Callable[[RunContext], None]] = {
+    "montecarlo": _lazy("pipeline.ins.stage", "start_montecarlo"),
+}
+
+
 def run_scenario(scn: Scenario, out: Path, csv: bool = False, quiet: bool = False, argv=None,
-                 only: tuple[str, ...] | None = None, report: bool = True) -> str:
+                 only: tuple[str, ...] | None = None, report: bool = True,
+                 report_process: bool = True) -> str:
     """Run the stages (all, or ``only`` those named) on ``scn`` into ``out``; return the summary.
 
-    The report is built last (it reads ``metrics.json``), before ``run.json`` marks the run complete.
+    The report is built last (it reads ``metrics.json``), before ``run.json`` marks the run
+    complete.  ``report_process``: on a multi-core machine, render it in a second process while
+    the stages run (:mod:`reports.worker`; same report, less wall time); campaigns, which keep
+    every core busy with runs, turn it off.
     """
     from pipeline.scenario import validate_sections
 
@@ -136,31 +148,61 @@ def run_scenario(scn: Scenario, out: Path, csv: bool = False, quiet: bool = Fals
     ctx.metrics.update({"scenario": scn.name, "aircraft": scn.aircraft, "flight_hash": scn.flight_hash()})
     atomic_write_text(rd.file("scenario.toml"), scn.source_text)
     ctx._add("scenario.toml")
+    report = report and sections["outputs"].report and (only is None or "report" in only)
+    worker = _start_report_worker(rd.path) if report and report_process else None
+    try:
+        _run_stages(ctx, only, worker)
+        ctx.metrics["timings_s"] = ctx.timings_s
+        ctx.write_json("metrics.json", ctx.metrics)
+        manifest = {"kind": "run", "scenario": scn.name, "aircraft": scn.aircraft, "version": __version__,
+                    "versions": versions(), "command": list(argv) if argv else list(sys.argv),
+                    "artifacts": ctx.artifacts, "timings_s": ctx.timings_s, "stages": ctx.stages,
+                    "seeds": ctx.seeds, "performance": ctx.performance, "flight_hash": scn.flight_hash(),
+                    "scenario_hash": hashlib.sha256(scn.source_text.encode()).hexdigest()[:16]}
+        if report:
+            _build_report(ctx, manifest, worker)
+    finally:
+        if worker is not None:
+            worker.close()
+    rd.finish(manifest)
+    return summary(ctx, out)
+
+
+def _run_stages(ctx: RunContext, only, worker) -> None:
+    finished = []
     for name, fn in STAGES:
         if only is not None and name not in only:
             ctx.stages[name] = "skipped: not requested"
-            continue
-        t0 = time.perf_counter()
-        if not quiet and name != "truth":  # the truth stage shows its own progress bar
-            sys.stderr.write(f"{name} ...\n")
-        fn(ctx)
-        _check_finite(ctx.metrics, name)
-        ctx.timings_s[name] = time.perf_counter() - t0
-        ctx.stages.setdefault(name, "done")
-        if not quiet and name != "truth":
-            sys.stderr.write(f"{name} {ctx.stages[name]} in {ctx.timings_s[name]:.2f} s\n")
-    ctx.metrics["timings_s"] = ctx.timings_s
-    ctx.write_json("metrics.json", ctx.metrics)
-    manifest = {"kind": "run", "scenario": scn.name, "aircraft": scn.aircraft, "version": __version__,
-                "versions": versions(), "command": list(argv) if argv else list(sys.argv),
-                "artifacts": ctx.artifacts, "timings_s": ctx.timings_s, "stages": ctx.stages,
-                "seeds": ctx.seeds, "performance": ctx.performance, "flight_hash": scn.flight_hash(),
-                "scenario_hash": hashlib.sha256(scn.source_text.encode()).hexdigest()[:16]}
-    report = report and sections["outputs"].report
-    if report and (only is None or "report" in only):
-        _build_report(ctx, manifest)
-    rd.finish(manifest)
-    return summary(ctx, out)
+        else:
+            t0 = time.perf_counter()
+            if not ctx.quiet and name != "truth":  # the truth stage shows its own progress bar
+                sys.stderr.write(f"{name} ...\n")
+            fn(ctx)
+            _check_finite(ctx.metrics, name)
+            ctx.timings_s[name] = time.perf_counter() - t0
+            ctx.stages.setdefault(name, "done")
+            if not ctx.quiet and name != "truth":
+                sys.stderr.write(f"{name} {ctx.stages[name]} in {ctx.timings_s[name]:.2f} s\n")
+        finished.append(name)
+        if name == "truth" and "truth" in ctx.records:
+            for later, start in EARLY_STARTS.items():
+                if only is None or later in only:
+                    start(ctx)
+        if worker is not None:
+            worker.offer(finished, ctx.metrics)
+
+
+def _start_report_worker(path: Path):
+    """A :class:`reports.worker.ReportWorker` when it can help (more than one core) and start."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if cores < 2:
+        return None
+    try:
+        from reports.worker import ReportWorker
+
+        return ReportWorker(path)
+    except Exception:  # noqa: BLE001 - the report is then built in this process
+        return None
 
 
 def _check_finite(metrics: dict, stage: str) -> None:
@@ -181,19 +223,31 @@ def _check_finite(metrics: dict, stage: str) -> None:
     walk(metrics, "")
 
 
-def _build_report(ctx: RunContext, manifest: dict) -> None:
-    try:
-        from reports.build import build_run_report
-    except ImportError as exc:
-        ctx.stages["report"] = f"skipped: {exc.name} is not installed"
-        manifest["stages"] = ctx.stages
-        return
+def _build_report(ctx: RunContext, manifest: dict, worker=None) -> None:
+    """Write report.html / report.pdf: from the report worker when it has them, else built here.
+    ``timings_s["report"]`` is the time the run waited for it."""
     t0 = time.perf_counter()
     bar = Progress("report", None, enabled=not ctx.quiet)
-    build_run_report(ctx.rd.path, manifest=manifest)
+    done = worker.build(manifest) if worker is not None else None
+    if done is not None:
+        from reports.build import write_outputs
+
+        write_outputs(done.html, done.figures, ctx.rd.path, pdf_bytes=done.pdf)
+        ctx.performance.update({f"report_worker_{k}_s": v for k, v in done.timings_s.items()})
+        ctx.stages["report"] = "done"
+    else:
+        try:
+            from reports.build import build_run_report
+        except ImportError as exc:
+            ctx.stages["report"] = f"skipped: {exc.name} is not installed"
+            manifest["stages"] = ctx.stages
+            bar.close("skipped")
+            return
+        build_run_report(ctx.rd.path, manifest=manifest)
+        ctx.stages["report"] = "done" if worker is None else "done (in this process: " + \
+            worker.failure.splitlines()[0].rstrip(":") + ")"
     ctx.timings_s["report"] = time.perf_counter() - t0
     bar.close("report.html, report.pdf")
-    ctx.stages["report"] = "done"
     for name in ("report.html", "report.pdf", "report_assets"):
         if ctx.rd.file(name).exists():
             ctx._add(name)

@@ -67,25 +67,29 @@ def _utc_now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S")
 
 
-def render_run(run) -> Report:
-    """Render the HTML of a loaded :class:`~reports.rundata.RunData`."""
+def render_run(run, figures: dict | None = None) -> Report:
+    """Render the HTML of a loaded :class:`~reports.rundata.RunData`.  ``figures``: groups of
+    :mod:`reports.figure_groups` rendered already (by the report worker); the others are
+    rendered here."""
     _require("matplotlib")
     from pipeline import __version__
+    from reports import figure_groups
     from reports import sections as S
     from reports.numbers import Ledger
 
     led = Ledger()
     tm = {}
     t0 = time.perf_counter()
+    figures = dict(figures or {})
+    todo = [g for g in figure_groups.GROUPS if g not in figures]
+    figures.update(figure_groups.render(run, todo))
+    tm["figures"] = time.perf_counter() - t0
     head = S.headline(run, led)
     scen = S.scenario_section(run, led)
-    fl = S.flight_section(run, led)
-    tm["flight_figures"] = time.perf_counter() - t0
-    t1 = time.perf_counter()
-    er = S.errors_section(run, led)
-    bu = S.budget_section(run, led)
-    ch = S.checks_section(run, led)
-    tm["error_figures"] = time.perf_counter() - t1
+    fl = S.flight_section(run, led, figures["flight"])
+    er = S.errors_section(run, led, figures["errors"])
+    bu = S.budget_section(run, led, figures["budget"])
+    ch = S.checks_section(run, led, figures["checks"])
     notes = S.model_notes(run)
     prov = S.provenance(run, led, report_versions())
     figures = [*fl["figures"], *er["figures"], *bu["figures"], *ch["figures"]]
@@ -126,9 +130,10 @@ def html_to_pdf(html: str) -> bytes:
 
 
 def write_outputs(html: str, figures, out_dir: Path, pdf: bool = True, stem: str = "report",
-                  print_html: str | None = None) -> tuple[Path, Path | None]:
-    """Write ``<stem>.html``, the figures' PNGs and (``pdf``) ``<stem>.pdf`` made from
-    ``print_html`` (the print rendering of the same report; default: ``html``)."""
+                  print_html: str | None = None, pdf_bytes: bytes | None = None) -> tuple[Path, Path | None]:
+    """Write ``<stem>.html``, the figures' PNGs and (``pdf``) ``<stem>.pdf``: ``pdf_bytes`` when
+    given (made elsewhere, e.g. by the report worker), else made here from ``print_html`` (the
+    print rendering of the same report; default: ``html``)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     assets = out_dir / f"{stem}_assets"
     assets.mkdir(exist_ok=True)
@@ -139,25 +144,28 @@ def write_outputs(html: str, figures, out_dir: Path, pdf: bool = True, stem: str
     for f in figures:
         atomic_write_bytes(assets / f"{f.key}.png", f.png)
     html_path = atomic_write_text(out_dir / f"{stem}.html", html)
-    pdf_path = atomic_write_bytes(out_dir / f"{stem}.pdf", html_to_pdf(print_html or html)) if pdf else None
+    if pdf and pdf_bytes is None:
+        pdf_bytes = html_to_pdf(print_html or html)
+    pdf_path = atomic_write_bytes(out_dir / f"{stem}.pdf", pdf_bytes) if pdf else None
     return html_path, pdf_path
 
 
 def build_run_report(run_dir, manifest: dict | None = None, out_dir=None, pdf: bool = True,
-                     return_report: bool = False):
+                     return_report: bool = False, figures: dict | None = None):
     """Build ``report.html`` and ``report.pdf`` of the run directory ``run_dir``.
 
     ``manifest``: pass the manifest when building before ``run.json`` is written (the runner);
     otherwise ``run_dir`` must be a complete run (else :class:`pipeline.UserError`).
     ``out_dir``: where to write (default: the run directory).  Returns ``(html_path, pdf_path)``
     (``pdf_path`` None with ``pdf=False``), plus the :class:`Report` if ``return_report``.
+    ``figures``: figure groups rendered already (see :func:`render_run`).
     """
     from reports.rundata import load_run
 
     t0 = time.perf_counter()
     run = load_run(run_dir, manifest)
     t_load = time.perf_counter() - t0
-    rep = render_run(run)
+    rep = render_run(run, figures)
     t1 = time.perf_counter()
     html_path, pdf_path = write_outputs(rep.html, rep.figures, Path(out_dir) if out_dir else run.path, pdf,
                                         print_html=rep.print_html)

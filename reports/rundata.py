@@ -88,9 +88,26 @@ def _check_arrays(d: dict, required: tuple[str, ...], where: str) -> None:
             raise ValueError(f"{k} has shape {np.shape(v)}, expected ({m}, {len(d['state_names'])})")
 
 
-def load_run(run_dir: str | Path, manifest: dict | None = None) -> RunData:
+def _read_metrics(mpath: Path, absent: list) -> tuple[dict, str]:
+    """metrics.json and its sha256 ({} and "" when missing or unreadable, recorded in ``absent``)."""
+    try:
+        raw = mpath.read_bytes()
+        metrics = json.loads(raw)
+        if not isinstance(metrics, dict):
+            raise ValueError("not a JSON object")
+        return metrics, hashlib.sha256(raw).hexdigest()
+    except FileNotFoundError:
+        absent.append(Absent("metrics.json", "file not in the run directory", "every figure of the run"))
+    except (ValueError, UnicodeDecodeError) as exc:
+        absent.append(Absent("metrics.json", f"unreadable ({exc})", "every figure of the run"))
+    return {}, ""
+
+
+def load_run(run_dir: str | Path, manifest: dict | None = None, metrics: dict | None = None) -> RunData:
     """Read ``run_dir``.  ``manifest``: the run's manifest when the runner builds the report
-    before writing ``run.json``; otherwise ``run.json`` must exist (UserError if not a run)."""
+    before writing ``run.json``; otherwise ``run.json`` must exist (UserError if not a run).
+    ``metrics``: the metrics so far, instead of ``metrics.json`` (the report worker renders
+    figures while the run is still going, before metrics.json exists)."""
     path = Path(run_dir)
     if manifest is None:
         manifest = read_manifest(path)
@@ -100,19 +117,10 @@ def load_run(run_dir: str | Path, manifest: dict | None = None) -> RunData:
         raise UserError(f"run.json says kind={manifest.get('kind')!r}, expected 'run'", str(path / "run.json"))
     absent: list[Absent] = []
 
-    mpath = path / "metrics.json"
-    metrics, msha = {}, ""
-    try:
-        raw = mpath.read_bytes()
-        msha = hashlib.sha256(raw).hexdigest()
-        metrics = json.loads(raw)
-        if not isinstance(metrics, dict):
-            raise ValueError("not a JSON object")
-    except FileNotFoundError:
-        absent.append(Absent("metrics.json", "file not in the run directory", "every figure of the run"))
-    except (ValueError, UnicodeDecodeError) as exc:
-        metrics = {}
-        absent.append(Absent("metrics.json", f"unreadable ({exc})", "every figure of the run"))
+    if metrics is not None:
+        metrics, msha = dict(metrics), ""
+    else:
+        metrics, msha = _read_metrics(path / "metrics.json", absent)
 
     text, scn, scn_raw = "", None, {}
     try:

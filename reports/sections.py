@@ -10,8 +10,6 @@ import math
 import re
 from pathlib import Path
 
-import numpy as np
-
 from reports import flight as flight_mod
 from reports.fmt import first, fmt, get, is_number, key_join
 from pipeline.usererror import UserError
@@ -182,10 +180,11 @@ def scenario_section(run, led: Ledger) -> dict:
     }
 
 
-def flight_section(run, led: Ledger) -> dict:
+def flight_section(run, led: Ledger, figs: list) -> dict:
     """Flight figures from metrics.json["flight"] (or, for a run without them, computed here
     from truth.npz by the runner's own :func:`pipeline.runner.flight_metrics`, and marked so);
-    maneuver table with the report's extra columns; flight plots."""
+    maneuver table with the report's extra columns; the flight plots ``figs``
+    (:func:`reports.figure_groups.flight`)."""
     mf = run.metrics.get("flight") or {}
     src = "metrics.json: flight"
     if not mf.get("segments") and run.traj is not None and run.scenario is not None:
@@ -216,28 +215,21 @@ def flight_section(run, led: Ledger) -> dict:
             else:
                 cells.append(None)
         rows.append({"index": i + 1, "name": fmt(s.get("name")), "type": fmt(s.get("type")), "cells": cells})
-    figs = []
-    if run.traj is not None and len(run.traj) > 1:
-        from reports.plots_flight import flight_figures
-
-        figs = flight_figures(run.traj)
     return {"present": bool(summary or rows or figs), "summary": summary, "from_truth": from_truth,
             "columns": columns, "segments": rows, "segment_source": seg_src.split(" ")[0].rstrip(":"),
             "segment_filled": sorted(filled),
             "figures": figs, "missing": _absent_for(run, "truth.npz")}
 
 
-def errors_section(run, led: Ledger) -> dict:
-    cov, mc, m = run.cov, run.mc, run.metrics
-    figs, rows = [], []
-    if cov is not None or mc is not None:
-        from reports import plots_errors as pe
+def errors_section(run, led: Ledger, figs: list) -> dict:
+    """Covariance tables and the error figures ``figs`` (:func:`reports.figure_groups.errors`)."""
+    from reports.figure_groups import DRIFT_KEYS
 
-        figs.append(pe.state_sigmas(cov, mc, run.traj))
-        if cov is not None and ("horiz_sigma_m" in cov or "cep_m" in cov):
-            k, _ = first(m, "covariance.drift_rate_nmi_h", "covariance.radial_drift_rate_nmi_h")
-            drift = f"radial drift rate {led.metric(m, k).text} nmi/h" if k else None
-            figs.append(pe.horizontal_vertical(cov, drift))
+    cov, m = run.cov, run.metrics
+    if cov is not None and ("horiz_sigma_m" in cov or "cep_m" in cov):
+        k, _ = first(m, *DRIFT_KEYS)
+        if k:  # printed on the horizontal-error figure: traced like every other number
+            led.metric(m, k)
     tables = None
     if isinstance(m.get("covariance"), dict):
         tables = structured(led, {k: v for k, v in m["covariance"].items() if k != "model"}, "covariance")
@@ -281,26 +273,16 @@ def _budget_table(led: Ledger, b: dict) -> tuple[list[str], list[dict]]:
     return cols, rows
 
 
-def budget_section(run, led: Ledger) -> dict:
+def budget_section(run, led: Ledger, figs: list) -> dict:
+    """Budget table and the budget chart ``figs`` (:func:`reports.figure_groups.budget`)."""
     b = run.metrics.get("budget")
-    cols, rows, extra, figs = [], [], [], []
+    cols, rows, extra = [], [], []
     if isinstance(b, dict):
         cols, rows = _budget_table(led, b)
         if not rows:
             extra = structured(led, b, "budget")["kv"]
         elif "rss_residual" in b:
             extra = kv_rows(led, {"rss_residual": b["rss_residual"]}, "budget")
-    cov = run.cov
-    from reports import plots_errors as pe
-
-    if cov is not None and "budget_names" in cov and "budget_horiz_sigma_m" in cov:
-        names = [str(s) for s in cov["budget_names"].tolist()]
-        vals = np.asarray(cov["budget_horiz_sigma_m"], float)
-        figs.append(pe.budget_chart(names, vals[:, -1], "m", (cov["t_s"], vals)))
-    elif isinstance(b, dict) and isinstance(get(b, "metrics.sigma_h_m.contributions"), dict):
-        c = get(b, "metrics.sigma_h_m.contributions")
-        names = list(c)
-        figs.append(pe.budget_chart(names, np.array([float(c[n].get("final", 0.0)) for n in names]), "m"))
     shown = {c.split(" (")[0] for c in cols}
     omitted = [k for k in (get(b, "metrics") or {}) if BUDGET_LABELS.get(k, k) not in shown] if isinstance(b, dict) else []
     return {"present": bool(rows or extra or figs), "columns": cols, "rows": rows, "extra": extra,
@@ -308,7 +290,7 @@ def budget_section(run, led: Ledger) -> dict:
             "figures": figs, "missing": _absent_for(run, "metrics.json: budget")}
 
 
-def _mc_bounds(m: dict):
+def mc_bounds(m: dict):
     """The σ-ratio bounds of the Monte Carlo check: the first ``...ratio_bounds`` / ``...bounds``
     pair (or ``bound_lo``/``bound_hi``) anywhere under ``montecarlo``."""
     from reports.fmt import flatten
@@ -330,7 +312,9 @@ def _mc_bounds(m: dict):
     return None
 
 
-def checks_section(run, led: Ledger) -> dict:
+def checks_section(run, led: Ledger, figs: list) -> dict:
+    """Checks table, their groups of figures, and the consistency figure ``figs``
+    (:func:`reports.figure_groups.checks`)."""
     m = run.metrics
     checks = []
     for i, c in enumerate(m.get("checks") or []):
@@ -346,11 +330,6 @@ def checks_section(run, led: Ledger) -> dict:
                        ("montecarlo", "Monte Carlo consistency")):
         if isinstance(m.get(key), dict):
             groups.append({"title": title, "tables": structured(led, m[key], key)})
-    figs = []
-    if run.mc is not None and "cov_sigma" in run.mc and np.isfinite(run.mc["cov_sigma"]).any():
-        from reports import plots_errors as pe
-
-        figs.append(pe.mc_consistency(run.mc, _mc_bounds(m)))
     return {"present": bool(checks or groups or figs), "checks": checks, "groups": groups, "figures": figs,
             "missing": _absent_for(run, "metrics.json: checks", "metrics.json: closure",
                                    "metrics.json: linear_vs_nonlinear", "metrics.json: montecarlo",

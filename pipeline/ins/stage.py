@@ -53,15 +53,39 @@ def _covariance_for(ctx, cfg: InsConfig, mech: str, imu):
     return res.t_s, res.sigma
 
 
+def start_montecarlo(ctx) -> None:
+    """Runner hook, as soon as the truth is flown: start the replica runs of every mechanization
+    in the background (they need only the truth and the scenario; their numba kernels run
+    without the GIL), so that they use the cores the covariance analysis leaves idle.
+    :func:`stage_montecarlo` collects them; the results are those of a foreground run."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from pipeline.errors.imu_grades import parse_imu_section
+
+    sections = ctx.records["sections"]
+    cfg = resolve_config(sections["ins"], ctx.scn.section("ins"), sections["analysis"])
+    sources = parse_imu_section(ctx.scn.section("imu"), f"{ctx.scn.path}: imu")
+    imu = im.synthesize(ctx.records["truth"], cfg.imu_rate_hz, where=cfg.where)
+    pool = ThreadPoolExecutor(1, thread_name_prefix="inspipe-montecarlo")
+    runs = {mech: pool.submit(M.monte_carlo, imu, sources, cfg, mech) for mech in cfg.mechanizations}
+    pool.shutdown(wait=False)
+    ctx.records["montecarlo_started"] = (cfg, imu, runs)
+
+
 def stage_montecarlo(ctx) -> None:
     from pipeline.io.adapters import REPLICA_ERROR_KEYS, solution_from_errors
     from reports.contract import montecarlo_arrays
 
     traj = ctx.records["truth"]
-    sections = ctx.records["sections"]
-    cfg = resolve_config(sections["ins"], ctx.scn.section("ins"), sections["analysis"])
     sources = ctx.records["error_sources"]
-    imu = im.synthesize(traj, cfg.imu_rate_hz, where=cfg.where)
+    started = ctx.records.pop("montecarlo_started", None)
+    if started is not None:
+        cfg, imu, runs = started
+    else:
+        sections = ctx.records["sections"]
+        cfg = resolve_config(sections["ins"], ctx.scn.section("ins"), sections["analysis"])
+        imu = im.synthesize(traj, cfg.imu_rate_hz, where=cfg.where)
+        runs = {}
     closure, mc_metrics, checks = {}, {"runs": cfg.runs, "seed": cfg.seed}, []
     mc_metrics["config"] = {k: getattr(cfg, k) for k in ("mechanization", "imu_rate_hz", "vertical", "baro_tau_s",
                                                          "baro_order", "runs", "seed", "output_interval_s",
@@ -73,7 +97,7 @@ def stage_montecarlo(ctx) -> None:
         checks.append({"name": f"closure {mech}: horizontal drift, ideal IMU", "unit": "m/h",
                        "value": closure[mech]["horizontal_m_per_h"], "bound": CLOSURE_BOUND_M_PER_H,
                        "pass": closure[mech]["horizontal_m_per_h"] <= CLOSURE_BOUND_M_PER_H})
-        mc = M.monte_carlo(imu, sources, cfg, mech)
+        mc = runs[mech].result() if mech in runs else M.monte_carlo(imu, sources, cfg, mech)
         cov_t, cov_sigma = _covariance_for(ctx, cfg, mech, imu)
         cons = M.consistency(mc, cov_t, cov_sigma, cfg.confidence)
         ctx.records[f"montecarlo_{mech}"] = mc
