@@ -65,13 +65,17 @@ class RunContext:
 
 
 def stage_truth(ctx: RunContext) -> None:
-    from pipeline.flight.truth import make_truth
+    """Fly the truth (in a forked child, while this process warms up for the analysis stages
+    when they are to run: :mod:`pipeline.flight.aside`, :mod:`pipeline.warmup`)."""
+    from pipeline.flight.aside import fly_aside
 
     scn = ctx.scn
     bar = Progress(f"truth {scn.name}", None, enabled=not ctx.quiet)
-    traj = make_truth(scn, progress=lambda t, seg: bar.update(t, f"t={t:6.0f} s seg {seg + 1}/{len(scn.segments)}"))
-    bar.close(f"{traj.duration_s:.0f} s of flight")
-    traj.save(ctx.rd.file("truth.npz"))
+    analysis = ctx.records.get("warm_up")
+    traj = fly_aside(scn, ctx.rd.file("truth.npz"),
+                     progress=lambda t, seg: bar.update(t, f"t={t:6.0f} s seg {seg + 1}/{len(scn.segments)}"),
+                     close=lambda tr: bar.close(f"{tr.duration_s:.0f} s of flight"),
+                     meanwhile=analysis)
     ctx._add("truth.npz")
     if ctx.csv:
         traj.to_csv(ctx.rd.file("truth.csv"))
@@ -117,8 +121,10 @@ STAGES: list[tuple[str, Callable[[RunContext], None]]] = [
     ("truth", stage_truth),
     ("covariance", _lazy("pipeline.model.analysis", "stage_covariance")),
     ("budget", _lazy("pipeline.model.analysis", "stage_budget")),
-    ("montecarlo", _lazy("pipeline.ins.stage", "stage_montecarlo")),
+    # the exports need the Monte Carlo's run 0 only, which is computed first (EARLY_STARTS):
+    # they run while the rest of the Monte Carlo is still in the background
     ("exports", _lazy("pipeline.io.stage", "stage_exports")),
+    ("montecarlo", _lazy("pipeline.ins.stage", "stage_montecarlo")),
 ]
 
 
@@ -149,6 +155,10 @@ def run_scenario(scn: Scenario, out: Path, csv: bool = False, quiet: bool = Fals
     atomic_write_text(rd.file("scenario.toml"), scn.source_text)
     ctx._add("scenario.toml")
     report = report and sections["outputs"].report and (only is None or "report" in only)
+    if only is None or {"covariance", "montecarlo"} & set(only):
+        from pipeline.warmup import warm_up
+
+        ctx.records["warm_up"] = lambda: warm_up(scn, sections)
     worker = _start_report_worker(rd.path) if report and report_process else None
     try:
         _run_stages(ctx, only, worker)
@@ -234,6 +244,7 @@ def _build_report(ctx: RunContext, manifest: dict, worker=None) -> None:
 
         write_outputs(done.html, done.figures, ctx.rd.path, pdf_bytes=done.pdf)
         ctx.performance.update({f"report_worker_{k}_s": v for k, v in done.timings_s.items()})
+        ctx.performance.update({f"report_worker_{k}": v for k, v in done.counts.items()})
         ctx.stages["report"] = "done"
     else:
         try:

@@ -114,8 +114,9 @@ def render_run(run, figures: dict | None = None) -> Report:
                   sections=sections, timings_s=tm)
 
 
-def html_to_pdf(html: str) -> bytes:
-    """The PDF of a self-contained HTML string (WeasyPrint; no network: nothing is fetched)."""
+def weasy_html(html: str):
+    """A WeasyPrint document source for a self-contained HTML string (no network: only data:
+    URIs are served)."""
     weasyprint = _require("weasyprint")
     from weasyprint import urls
 
@@ -126,14 +127,19 @@ def html_to_pdf(html: str) -> bytes:
             if not url.startswith("data:"):
                 raise ValueError(f"report must be self-contained; refused to fetch {url}")
             return urls.default_url_fetcher(url, *a, **k)
-    return weasyprint.HTML(string=html, url_fetcher=fetcher).write_pdf()
+    return weasyprint.HTML(string=html, url_fetcher=fetcher)
+
+
+def html_to_pdf(html: str) -> bytes:
+    """The PDF of a self-contained HTML string, as one document (WeasyPrint)."""
+    return weasy_html(html).write_pdf()
 
 
 def write_outputs(html: str, figures, out_dir: Path, pdf: bool = True, stem: str = "report",
                   print_html: str | None = None, pdf_bytes: bytes | None = None) -> tuple[Path, Path | None]:
     """Write ``<stem>.html``, the figures' PNGs and (``pdf``) ``<stem>.pdf``: ``pdf_bytes`` when
     given (made elsewhere, e.g. by the report worker), else made here from ``print_html`` (the
-    print rendering of the same report; default: ``html``)."""
+    print rendering of a run report, laid out in parts) or from ``html``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     assets = out_dir / f"{stem}_assets"
     assets.mkdir(exist_ok=True)
@@ -145,7 +151,12 @@ def write_outputs(html: str, figures, out_dir: Path, pdf: bool = True, stem: str
         atomic_write_bytes(assets / f"{f.key}.png", f.png)
     html_path = atomic_write_text(out_dir / f"{stem}.html", html)
     if pdf and pdf_bytes is None:
-        pdf_bytes = html_to_pdf(print_html or html)
+        if print_html is not None:  # a run report: laid out in parts (reports.print_pdf)
+            from reports.print_pdf import print_pdf
+
+            pdf_bytes = print_pdf(print_html)
+        else:
+            pdf_bytes = html_to_pdf(html)
     pdf_path = atomic_write_bytes(out_dir / f"{stem}.pdf", pdf_bytes) if pdf else None
     return html_path, pdf_path
 

@@ -39,10 +39,21 @@ class Fig:
         return "data:image/png;base64," + base64.b64encode(self.png).decode("ascii")
 
 
-def new_figure(height_in: float, width_in: float = WIDTH_IN) -> Figure:
-    """A figure not attached to pyplot (no global state, thread-safe, fast)."""
-    fig = Figure(figsize=(width_in, height_in), dpi=DPI, layout="constrained")
-    return fig
+def new_figure(height_in: float, width_in: float = WIDTH_IN, layout: str | None = "constrained") -> Figure:
+    """A figure not attached to pyplot (no global state, thread-safe, fast).  ``layout=None``
+    for figures that place their axes themselves (:func:`fixed_margins`): constrained layout
+    measures every text box on every draw, half the cost of a many-panel figure."""
+    return Figure(figsize=(width_in, height_in), dpi=DPI, layout=layout)
+
+
+def fixed_margins(fig: Figure, left_in: float, right_in: float, top_in: float, bottom_in: float,
+                  wspace_in: float = 0.0, hspace_in: float = 0.0, cols: int = 1, rows: int = 1) -> None:
+    """Place a ``rows`` × ``cols`` grid of subplots with margins and gaps given in inches."""
+    w, h = fig.get_size_inches()
+    ax_w = (w - left_in - right_in - (cols - 1) * wspace_in) / cols
+    ax_h = (h - top_in - bottom_in - (rows - 1) * hspace_in) / rows
+    fig.subplots_adjust(left=left_in / w, right=1 - right_in / w, bottom=bottom_in / h, top=1 - top_in / h,
+                        wspace=wspace_in / ax_w if cols > 1 else 0.2, hspace=hspace_in / ax_h if rows > 1 else 0.2)
 
 
 def stride(n: int, max_points: int = MAX_POINTS) -> int:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.earth import radii
-from reports.figures import Fig, finish, new_figure, stride
+from reports.figures import Fig, finish, fixed_margins, new_figure, stride
 
 STANDARD_GRID = (("dv_N", "dv_E", "dv_D"), ("dL", "dlambda", "dh"), ("psi_N", "psi_E", "psi_D"))
 _LABEL = {"dv_N": "δv_N", "dv_E": "δv_E", "dv_D": "δv_D", "dL": "δL (north)",
@@ -72,9 +72,12 @@ def label_of(name: str) -> str:
     return {canonical(n): v for n, v in _LABEL.items()}.get(canonical(name), name)
 
 
-def _thin(t, *ys):
-    k = stride(len(t), 1500)
+def _thin(t, *ys, max_points: int = 1500):
+    k = stride(len(t), max_points)
     return (t[::k], *(y[::k] for y in ys))
+
+
+PANEL_POINTS = 600  # a third of the figure width is ~180 px: three points per pixel column
 
 
 def state_sigmas(cov: dict | None, mc: dict | None, traj) -> Fig:
@@ -83,7 +86,10 @@ def state_sigmas(cov: dict | None, mc: dict | None, traj) -> Fig:
     src = cov if cov is not None else mc
     names = _names(src["state_names"])
     grid = _grid(names)
-    fig = new_figure(2.0 * len(grid) + 0.6)
+    fig = new_figure(2.0 * len(grid) + 0.6, layout=None)
+    gaps = any(n is None for row in grid[1:] for n in row)  # an axes above a gap shows its time axis
+    fixed_margins(fig, 0.72, 0.08, 0.22, 0.72, wspace_in=0.72, hspace_in=0.62 if gaps else 0.3,
+                  cols=3, rows=len(grid))
     axes = fig.subplots(len(grid), 3, sharex=True, squeeze=False)
     mc_names = _names(mc["state_names"]) if mc is not None else []
     for r, row in enumerate(grid):
@@ -97,7 +103,7 @@ def state_sigmas(cov: dict | None, mc: dict | None, traj) -> Fig:
                 t = np.asarray(cov["t_s"], float)
                 scale, unit = state_display(name, t, traj)
                 s = np.asarray(cov["sigma"])[:, names.index(name)] * scale
-                tt, ss = _thin(t, s)
+                tt, ss = _thin(t, s, max_points=PANEL_POINTS)
                 ax.plot(tt, ss, color="k", lw=1.2, label="covariance ±σ")
                 ax.plot(tt, -ss, color="k", lw=1.2)
             j = _index(mc_names, name)
@@ -107,10 +113,10 @@ def state_sigmas(cov: dict | None, mc: dict | None, traj) -> Fig:
                 if "samples" in mc:
                     smp = np.asarray(mc["samples"])
                     for k in range(min(MAX_SAMPLE_RUNS, smp.shape[0])):
-                        tt, yy = _thin(t, smp[k, :, j] * scale)
+                        tt, yy = _thin(t, smp[k, :, j] * scale, max_points=PANEL_POINTS)
                         ax.plot(tt, yy, lw=0.5, alpha=0.7, color=f"C{k}",
                                 label="sample runs" if k == 0 else None)
-                tt, ss = _thin(t, np.asarray(mc["std"])[:, j] * scale)
+                tt, ss = _thin(t, np.asarray(mc["std"])[:, j] * scale, max_points=PANEL_POINTS)
                 ax.plot(tt, ss, color="#d62728", lw=1.0, ls="--", label="Monte Carlo ±σ")
                 ax.plot(tt, -ss, color="#d62728", lw=1.0, ls="--")
             lab = label_of(name)
@@ -123,13 +129,14 @@ def state_sigmas(cov: dict | None, mc: dict | None, traj) -> Fig:
                 ax._report_shared_x = True
             else:
                 ax.set_xlabel("time (s)", fontsize=7)
+                ax.tick_params(labelbottom=True)  # also above a gap in the grid
     handles, labels = [], []
     for ax in fig.axes:
         for h, l in zip(*ax.get_legend_handles_labels()):
             if l not in labels:
                 handles.append(h)
                 labels.append(l)
-    fig.legend(handles, labels, loc="outside lower center", ncols=3, fontsize=7, frameon=False)
+    fig.legend(handles, labels, loc="lower center", ncols=3, fontsize=7, frameon=False)
     what = "covariance σ" + (", Monte Carlo sample σ and sample runs" if mc is not None else "")
     return finish(fig, "errors_states", f"Every error state over time: {what} "
                   "(latitude/longitude errors shown as north/east metres, tilts in mrad).")
@@ -138,7 +145,8 @@ def state_sigmas(cov: dict | None, mc: dict | None, traj) -> Fig:
 def horizontal_vertical(cov: dict, drift_text: str | None = None) -> Fig:
     """Horizontal position σ (DRMS) and CEP over time; vertical σ below."""
     t = np.asarray(cov["t_s"], float)
-    fig = new_figure(4.6)
+    fig = new_figure(4.6, layout=None)
+    fixed_margins(fig, 0.8, 0.1, 0.1, 0.5, hspace_in=0.15, rows=2)
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     for key, label, color in (("horiz_sigma_m", "horizontal σ (DRMS)", "k"), ("cep_m", "CEP (50 %)", "#1f77b4")):
         if key in cov:

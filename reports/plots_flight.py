@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.earth import radii
-from reports.figures import Fig, decimate, finish, minmax_envelope, new_figure
+from reports.figures import Fig, decimate, finish, fixed_margins, minmax_envelope, new_figure
 from reports.flight import load_factor_g
 
 SEGMENT_COLORS = {
@@ -106,7 +106,8 @@ def _stacked(traj, panels, key, caption, height_in) -> Fig:
     ``(ylabel, [(y, label, color)], mode)``, mode ``"smooth"`` (decimate), ``"peaks"`` (min/max
     envelope per window) or ``"wrap"`` (angle in degrees, broken where it wraps)."""
     spans = _spans(traj)
-    fig = new_figure(height_in)
+    fig = new_figure(height_in, layout=None)
+    fixed_margins(fig, 0.75, 0.1, 0.1, 0.88, hspace_in=0.12, rows=len(panels))
     axes = fig.subplots(len(panels), 1, sharex=True)
     for i, (ax, (ylabel, series, peaks)) in enumerate(zip(axes, panels)):
         shade_segments(ax, traj, spans)
@@ -126,7 +127,7 @@ def _stacked(traj, panels, key, caption, height_in) -> Fig:
         if i < len(panels) - 1:
             ax._report_shared_x = True
     axes[-1].set_xlabel("time (s)")
-    fig.legend(handles=_legend_handles(spans, SEGMENT_COLORS), loc="outside lower center",
+    fig.legend(handles=_legend_handles(spans, SEGMENT_COLORS), loc="lower center",
                ncols=min(8, len(set(k for k, _, _ in spans))), fontsize=7, frameon=False,
                title="segment type (shading)", title_fontsize=7)
     return finish(fig, key, caption)

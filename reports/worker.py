@@ -30,12 +30,14 @@ POLL_S = 0.5  # how often a waiting runner checks that the worker is still alive
 @dataclass(frozen=True, eq=False)
 class Rendered:
     """What the worker hands back: ``html``, ``figures`` (:class:`reports.figures.Fig`, in
-    order), ``pdf`` bytes (None without a PDF) and its ``timings_s`` (busy time per phase)."""
+    order), ``pdf`` bytes (None without a PDF), its ``timings_s`` (busy time per phase) and
+    ``counts`` (PDF parts laid out early and reused)."""
 
     html: str
     figures: tuple
     pdf: bytes | None
     timings_s: dict = field(default_factory=dict)
+    counts: dict = field(default_factory=dict)
 
 
 class ReportWorker:
@@ -66,7 +68,7 @@ class ReportWorker:
         from reports.figure_groups import NEEDS
 
         groups = [g for g, needs in NEEDS.items() if g not in self._offered and needs <= set(finished)]
-        if groups and self._send(("figures", groups, metrics)):
+        if self._send(("figures", groups, metrics, sorted(finished))):
             self._offered.update(groups)
 
     def build(self, manifest: dict) -> Rendered | None:
@@ -125,11 +127,26 @@ def _warm() -> None:
     build.html_to_pdf(f"<html><head><style>{build.css()}</style></head><body><p>1.0 m</p></body></html>")
 
 
+def _prepare_parts(run, figures: dict, finished: set, prepared: set, cache) -> set:
+    """Lay out the print parts whose stages have finished (and whose figures are made) ahead of
+    the build; returns the parts prepared now.  The early rendering sees the metrics so far and
+    no later figures: the build reuses a part only if its final HTML is the same string."""
+    from reports import figure_groups, print_pdf
+    from reports.build import render_run
+
+    todo = [p for p, needs in print_pdf.NEEDS.items() if p not in prepared and needs <= finished
+            and all(g in figures for g in print_pdf.FIGURES[p])]
+    if not todo:
+        return set()
+    rep = render_run(run, {**{g: [] for g in figure_groups.GROUPS}, **figures})
+    return {p for p in todo if print_pdf.prepare(rep.print_html, p, print_pdf.FIRST_PAGE[p], cache)}
+
+
 def serve(conn, run_dir: str, pdf: bool) -> None:
     """The worker's loop: ``("figures", groups, metrics)``, ``("build", manifest)``,
     ``("stop",)``; returns when told to stop or when the runner is gone (end of the pipe)."""
-    from reports import figure_groups
-    from reports.build import html_to_pdf, render_run
+    from reports import figure_groups, print_pdf
+    from reports.build import render_run
     from reports.rundata import load_run
 
     try:
@@ -137,29 +154,36 @@ def serve(conn, run_dir: str, pdf: bool) -> None:
     except Exception:  # noqa: BLE001 - a real problem shows (and is reported) at build time
         pass
     figures: dict = {}
-    busy = {"figures": 0.0}
+    parts, prepared = print_pdf.PartCache(), set()
+    busy = {"figures": 0.0, "early_pdf": 0.0}
     while True:
         try:
             msg = conn.recv()
         except (EOFError, OSError):
             return
         if msg[0] == "figures":
+            _, groups, metrics, finished = msg
             t0 = time.perf_counter()
             try:
-                run = load_run(run_dir, {"kind": "run"}, metrics=msg[2])
-                figures.update(figure_groups.render(run, msg[1]))
-            except Exception:  # noqa: BLE001 - not kept: rendered again at build time, where it is reported
+                run = load_run(run_dir, {"kind": "run"}, metrics=metrics)
+                figures.update(figure_groups.render(run, groups))
+                t1 = time.perf_counter()
+                busy["figures"] += t1 - t0
+                if pdf:
+                    prepared |= _prepare_parts(run, figures, set(finished), prepared, parts)
+                busy["early_pdf"] += time.perf_counter() - t1
+            except Exception:  # noqa: BLE001 - not kept: made again at build time, where it is reported
                 pass
-            busy["figures"] += time.perf_counter() - t0
         elif msg[0] == "build":
             try:
                 t0 = time.perf_counter()
                 rep = render_run(load_run(run_dir, msg[1]), figures)
                 t1 = time.perf_counter()
-                data = html_to_pdf(rep.print_html) if pdf else None
+                data = print_pdf.print_pdf(rep.print_html, parts) if pdf else None
                 t2 = time.perf_counter()
                 out = Rendered(rep.html, rep.figures, data,
-                               {**busy, "html": t1 - t0, "pdf": t2 - t1, "late_figures": rep.timings_s["figures"]})
+                               {**busy, "html": t1 - t0, "pdf": t2 - t1, "late_figures": rep.timings_s["figures"]},
+                               {"pdf_parts_reused": parts.hits})
                 conn.send(("ok", out))
             except BaseException:  # noqa: BLE001 - reported to the runner, which builds the report itself
                 try:

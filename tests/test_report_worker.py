@@ -77,11 +77,33 @@ def test_worker_report_equals_the_single_process_report(worker_run):
         assert a.png == b.png, f"figure {a.key} differs"
     assert _normalized(got.html) == _normalized(want.html)
     assert got.timings_s["late_figures"] < got.timings_s["figures"]  # they were made early
+    assert got.counts["pdf_parts_reused"] == 1  # the flight part was laid out while stages ran
     from io import BytesIO
 
-    from reports.build import html_to_pdf
+    from reports.print_pdf import print_pdf
     text = lambda pdf: [_normalized(p.extract_text()) for p in pypdf.PdfReader(BytesIO(pdf)).pages]  # noqa: E731
-    assert text(got.pdf) == text(html_to_pdf(want.print_html))
+    assert text(got.pdf) == text(print_pdf(want.print_html))
+
+
+def test_pdf_parts_number_on_and_a_changed_part_is_laid_out_again(worker_run):
+    """The parts' pages are numbered 1..N in order; the cache serves a part only for the same
+    HTML and first page."""
+    from io import BytesIO
+
+    from reports import print_pdf as P
+
+    rep = render_run(load_run(worker_run))
+    cache = P.PartCache()
+    pdf = P.print_pdf(rep.print_html, cache)
+    pages = pypdf.PdfReader(BytesIO(pdf)).pages
+    assert [p.extract_text().rstrip().rsplit("\n", 1)[-1] for p in pages] == [f"page {i + 1}" for i in range(len(pages))]
+    names = [n for n, _ in P.split(rep.print_html)[1]]
+    assert names == ["front", "flight", "rest"] and cache.hits == 0
+    P.print_pdf(rep.print_html, cache)
+    assert cache.hits == 3
+    changed = rep.print_html.replace("Maneuver table (flown)", "Maneuver table (as flown)")
+    P.print_pdf(changed, cache)
+    assert cache.hits == 5  # front and rest reused, the changed flight part laid out again
 
 
 def test_early_figure_groups_equal_late_ones(worker_run):

@@ -53,39 +53,103 @@ def _covariance_for(ctx, cfg: InsConfig, mech: str, imu):
     return res.t_s, res.sigma
 
 
-def start_montecarlo(ctx) -> None:
-    """Runner hook, as soon as the truth is flown: start the replica runs of every mechanization
-    in the background (they need only the truth and the scenario; their numba kernels run
-    without the GIL), so that they use the cores the covariance analysis leaves idle.
-    :func:`stage_montecarlo` collects them; the results are those of a foreground run."""
-    from concurrent.futures import ThreadPoolExecutor
+class ReplicaFiles:
+    """The replica files the exports read (``ins_<mechanization>.npz``, ``errors.npz``,
+    ``imu.npz``): of each mechanization, Monte Carlo run 0 (the first run that did not diverge),
+    written once, as soon as it exists.
 
+    ``first[mech]()`` gives a one-run Monte Carlo of run 0 (or None if it diverged) and
+    ``batch[mech]()`` the whole Monte Carlo; run 0 is seeded by its own spawn key, so both give
+    the same run 0 bit for bit, and :meth:`check` proves it for each run."""
+
+    def __init__(self, ctx, cfg: InsConfig, imu, first: dict, batch: dict):
+        self.ctx, self.cfg, self.imu, self.first, self.batch = ctx, cfg, imu, first, batch
+        self.written: dict = {}  # mech -> (run index, err (K, 9))
+
+    def ensure(self) -> None:
+        from pipeline.io.adapters import REPLICA_ERROR_KEYS, solution_from_errors
+
+        if self.written:
+            return
+        ctx, traj = self.ctx, self.ctx.records["truth"]
+        for mech in self.cfg.mechanizations:
+            one = self.first[mech]()
+            if one is not None:
+                run, err, t_s = 0, one.err[0], one.t_s
+            else:
+                mc = self.batch[mech]()
+                run = _first_good(mc)
+                err, t_s = mc.err[run], mc.t_s
+            ctx.write_npz(f"ins_{mech}.npz", **vars(solution_from_errors(err, t_s, traj)))
+            if mech == self.cfg.mechanizations[0]:
+                ctx.write_npz("errors.npz", t_s=t_s, **{k: err[:, i] for i, k in enumerate(REPLICA_ERROR_KEYS)})
+            self.written[mech] = (run, err)
+        imu = self.imu
+        ctx.write_npz("imu.npz", t_s=imu.t_s[1:], omega_ib_b=imu.dtheta_b / imu.dt_s, f_ib_b=imu.dv_b / imu.dt_s)
+
+    def check(self, mech: str, mc) -> None:
+        """The run written is the Monte Carlo's run 0, bit for bit (else a bug: RuntimeError)."""
+        run, err = self.written[mech]
+        if run != _first_good(mc) or not np.array_equal(err, mc.err[run], equal_nan=True):
+            raise RuntimeError(f"internal: the {mech} solution written for the exports is not Monte Carlo run {run}")
+
+
+def _first_good(mc) -> int:
+    good = np.flatnonzero(np.all(np.isfinite(mc.err.reshape(mc.runs, -1)), axis=1))
+    return int(good[0])
+
+
+def _run_zero(imu, sources, cfg: InsConfig, mech: str):
+    """Monte Carlo run 0 alone (None if it diverges: the whole Monte Carlo then decides)."""
+    from pipeline.usererror import UserError
+
+    try:
+        return M.monte_carlo(imu, sources, dataclasses.replace(cfg, runs=1, workers=1), mech)
+    except UserError:
+        return None
+
+
+def _setup(ctx):
     from pipeline.errors.imu_grades import parse_imu_section
 
     sections = ctx.records["sections"]
     cfg = resolve_config(sections["ins"], ctx.scn.section("ins"), sections["analysis"])
-    sources = parse_imu_section(ctx.scn.section("imu"), f"{ctx.scn.path}: imu")
+    sources = ctx.records.get("error_sources") or parse_imu_section(ctx.scn.section("imu"), f"{ctx.scn.path}: imu")
     imu = im.synthesize(ctx.records["truth"], cfg.imu_rate_hz, where=cfg.where)
-    pool = ThreadPoolExecutor(1, thread_name_prefix="inspipe-montecarlo")
-    runs = {mech: pool.submit(M.monte_carlo, imu, sources, cfg, mech) for mech in cfg.mechanizations}
+    return cfg, sources, imu
+
+
+def start_montecarlo(ctx) -> None:
+    """Runner hook, as soon as the truth is flown: start the replica runs in the background (they
+    need only the truth and the scenario; their numba kernels run without the GIL), so that they
+    use the cores the covariance analysis leaves idle: first run 0 of each mechanization alone
+    (for the exports, which then need not wait for the whole Monte Carlo: ``records
+    ["replica_files"]``), then the Monte Carlo.  :func:`stage_montecarlo` collects them; the
+    results are those of a foreground run."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    cfg, sources, imu = _setup(ctx)
+    pool = ThreadPoolExecutor(1, thread_name_prefix="inspipe-montecarlo")  # in order: run 0s, then batches
+    first = {mech: pool.submit(_run_zero, imu, sources, cfg, mech).result for mech in cfg.mechanizations}
+    batch = {mech: pool.submit(M.monte_carlo, imu, sources, cfg, mech).result for mech in cfg.mechanizations}
     pool.shutdown(wait=False)
-    ctx.records["montecarlo_started"] = (cfg, imu, runs)
+    ctx.records["montecarlo_started"] = (cfg, imu, batch)
+    ctx.records["replica_files"] = ReplicaFiles(ctx, cfg, imu, first, batch)
 
 
 def stage_montecarlo(ctx) -> None:
-    from pipeline.io.adapters import REPLICA_ERROR_KEYS, solution_from_errors
     from reports.contract import montecarlo_arrays
 
-    traj = ctx.records["truth"]
     sources = ctx.records["error_sources"]
     started = ctx.records.pop("montecarlo_started", None)
     if started is not None:
-        cfg, imu, runs = started
-    else:
-        sections = ctx.records["sections"]
-        cfg = resolve_config(sections["ins"], ctx.scn.section("ins"), sections["analysis"])
-        imu = im.synthesize(traj, cfg.imu_rate_hz, where=cfg.where)
-        runs = {}
+        cfg, imu, batch = started
+    else:  # not started early: in the foreground now
+        cfg, _, imu = _setup(ctx)
+        done = {mech: M.monte_carlo(imu, sources, cfg, mech) for mech in cfg.mechanizations}
+        batch = {mech: (lambda m=mech: done[m]) for mech in cfg.mechanizations}
+        ctx.records["replica_files"] = ReplicaFiles(ctx, cfg, imu, {m: (lambda: None) for m in batch}, batch)
+    files = ctx.records["replica_files"]
     closure, mc_metrics, checks = {}, {"runs": cfg.runs, "seed": cfg.seed}, []
     mc_metrics["config"] = {k: getattr(cfg, k) for k in ("mechanization", "imu_rate_hz", "vertical", "baro_tau_s",
                                                          "baro_order", "runs", "seed", "output_interval_s",
@@ -97,7 +161,7 @@ def stage_montecarlo(ctx) -> None:
         checks.append({"name": f"closure {mech}: horizontal drift, ideal IMU", "unit": "m/h",
                        "value": closure[mech]["horizontal_m_per_h"], "bound": CLOSURE_BOUND_M_PER_H,
                        "pass": closure[mech]["horizontal_m_per_h"] <= CLOSURE_BOUND_M_PER_H})
-        mc = runs[mech].result() if mech in runs else M.monte_carlo(imu, sources, cfg, mech)
+        mc = batch[mech]()
         cov_t, cov_sigma = _covariance_for(ctx, cfg, mech, imu)
         cons = M.consistency(mc, cov_t, cov_sigma, cfg.confidence)
         ctx.records[f"montecarlo_{mech}"] = mc
@@ -124,16 +188,13 @@ def stage_montecarlo(ctx) -> None:
                                f"({worst['worst_state']}), |difference| / peak", "unit": "-",
                        "value": worst["worst_rel_of_peak"], "bound": LINEAR_BOUND,
                        "pass": worst["worst_rel_of_peak"] <= LINEAR_BOUND})
-        good = np.flatnonzero(np.all(np.isfinite(mc.err.reshape(mc.runs, -1)), axis=1))
-        run0 = int(good[0])
-        ctx.write_npz(f"ins_{mech}.npz", **vars(solution_from_errors(mc.err[run0], mc.t_s, traj)))
+        files.ensure()  # no-op when the exports have had them written already
+        files.check(mech, mc)
         if mech == cfg.mechanizations[0]:
             ctx.write_npz("montecarlo.npz", **montecarlo_arrays(mc, cov_t, cov_sigma))
-            ctx.write_npz("errors.npz", t_s=mc.t_s,
-                          **{k: mc.err[run0, :, i] for i, k in enumerate(REPLICA_ERROR_KEYS)})
-    ctx.write_npz("imu.npz", t_s=imu.t_s[1:], omega_ib_b=imu.dtheta_b / imu.dt_s, f_ib_b=imu.dv_b / imu.dt_s)
     ctx.seeds["montecarlo"] = cfg.seed
     ctx.metrics["closure"] = closure
     ctx.metrics["montecarlo"] = mc_metrics
     ctx.metrics.setdefault("checks", []).extend(checks)
     ctx.performance["montecarlo_run_steps_per_s"] = run_steps / elapsed if elapsed else 0.0
+    ctx.performance["montecarlo_replicas_s"] = elapsed  # wall time of the replica runs (background)

@@ -107,10 +107,16 @@ def stage_covariance(ctx) -> None:
     """Runner stage: covariance analysis of the truth (``ctx.records["truth"]``) with the
     scenario's ``[imu]`` sources and ``[analysis]`` model; writes ``covariance.npz`` and
     ``metrics["imu"]``, ``metrics["covariance"]``."""
+    import time
+
     traj = ctx.records["truth"]
     sources, cfg = _parsed_sections(ctx.scn)
+    t0 = time.perf_counter()
     sm = step_model(Kinematics.from_trajectory(traj), traj.t_s, cfg.model, cfg.step_s, cfg.max_angle_rad)
     res = propagate(sm, sources, cfg.step_s)
+    _ = res.cep_m
+    dt = time.perf_counter() - t0
+    ctx.performance.update(covariance_steps_per_s=sm.n_steps / dt, covariance_samples_per_s=(len(traj) - 1) / dt)
     ctx.records["covariance"] = res
     ctx.records["covariance_step_model"] = sm
     ctx.records["error_sources"] = sources
