@@ -97,9 +97,10 @@ def render_run(run, figures: dict | None = None) -> Report:
     sections = {"scenario": bool(scen["initial"] or scen["commanded"]), "flight": fl["present"],
                 "errors": er["present"], "budget": bu["present"], "checks": ch["present"],
                 "notes": True, "provenance": True}
+    # the model (states, frames, errata) before the results it explains
     toc = [("scenario", "Scenario", sections["scenario"]), ("flight", "Flight", fl["present"]),
-           ("errors", "Navigation errors", er["present"]), ("budget", "Error budget", bu["present"]),
-           ("checks", "Model checks", ch["present"]), ("notes", "Model notes", True),
+           ("notes", "Model notes", True), ("errors", "Navigation errors", er["present"]),
+           ("budget", "Error budget", bu["present"]), ("checks", "Model checks", ch["present"]),
            ("provenance", "Provenance", True)]
     imu_grade = next((r["value"] for r in scen["imu"] if r["key"] == "grade"), None)
     t2 = time.perf_counter()

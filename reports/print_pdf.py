@@ -5,7 +5,7 @@ scenario and flight sections (long per-segment tables, four figures) are a third
 only on the truth flight and the scenario.  The print rendering of the report
 (:func:`reports.build.render_run`, ``print_html``) therefore marks its parts
 (``<!--print-part:NAME-->``): ``front`` (title and summary), ``flight`` (scenario and flight
-sections) and ``rest``.  Each part is laid out as a document of its own, its page numbers
+sections), ``notes`` (the model) and ``rest`` (the results).  Each part is laid out as a document of its own, its page numbers
 starting where the previous part ends, and the pages are joined into one PDF (internal links,
 bookmarks and running headers carry over).
 
@@ -19,14 +19,13 @@ from __future__ import annotations
 
 import re
 
-PARTS = ("front", "flight", "rest")
+PARTS = ("front", "flight", "notes", "rest")
 MARK = "<!--print-part:{}-->"
-#: parts that can be laid out ahead of the build: the pipeline stages whose outputs they show,
-#: the figure groups (reports.figure_groups) they hold, and their first page if the front part
-#: is one page (otherwise they are laid out again at the build)
-NEEDS = {"flight": frozenset({"truth", "covariance"})}
-FIGURES = {"flight": ("flight",)}
-FIRST_PAGE = {"flight": 2}
+#: parts that can be laid out ahead of the build: the pipeline stages whose outputs they show
+#: and the figure groups (reports.figure_groups) they hold
+NEEDS = {"flight": frozenset({"truth", "covariance"}), "notes": frozenset({"truth", "covariance"})}
+FIGURES = {"flight": ("flight",), "notes": ()}
+FRONT_PAGES = 1  # the title page, as ahead-of-time layout assumes (else those parts are laid out again)
 _TITLE = re.compile(r"<title>(.*?)</title>", re.S)
 
 
@@ -86,15 +85,18 @@ def layout(html: str, cache: PartCache | None = None):
     return doc
 
 
-def prepare(print_html: str, part: str, first_page: int, cache: PartCache) -> bool:
-    """Lay out ``part`` of ``print_html`` ahead of time, numbered from ``first_page``, into
-    ``cache``; False if the HTML has no such part."""
+def prepare(print_html: str, ready, cache: PartCache) -> set:
+    """Lay out ahead of time, into ``cache``, the leading run of parts after the front that are
+    all in ``ready`` (page numbers follow on from a :data:`FRONT_PAGES` front); returns the
+    parts laid out (or found laid out)."""
     head, parts = split(print_html)
-    body = dict(parts).get(part)
-    if body is None:
-        return False
-    layout(part_html(head, body, first_page), cache)
-    return True
+    done, page = set(), 1 + FRONT_PAGES
+    for name, body in parts[1:]:
+        if name not in ready:
+            break
+        page += len(layout(part_html(head, body, page), cache).pages)
+        done.add(name)
+    return done
 
 
 def print_pdf(print_html: str, cache: PartCache | None = None) -> bytes:

@@ -14,6 +14,7 @@ the runner builds the report itself: the worker can cost time, never a report.
 """
 from __future__ import annotations
 
+import json
 import os
 import socket
 import subprocess
@@ -67,8 +68,12 @@ class ReportWorker:
         are done or skipped); ``metrics``: the run's metrics so far."""
         from reports.figure_groups import NEEDS
 
+        from pipeline.rundir import json_text
+
         groups = [g for g, needs in NEEDS.items() if g not in self._offered and needs <= set(finished)]
-        if self._send(("figures", groups, metrics, sorted(finished))):
+        # the metrics exactly as metrics.json will hold them (key order, types): what the worker
+        # renders early must be what the final report renders
+        if self._send(("figures", groups, json_text(metrics), sorted(finished))):
             self._offered.update(groups)
 
     def build(self, manifest: dict) -> Rendered | None:
@@ -134,12 +139,12 @@ def _prepare_parts(run, figures: dict, finished: set, prepared: set, cache) -> s
     from reports import figure_groups, print_pdf
     from reports.build import render_run
 
-    todo = [p for p, needs in print_pdf.NEEDS.items() if p not in prepared and needs <= finished
-            and all(g in figures for g in print_pdf.FIGURES[p])]
-    if not todo:
+    ready = {p for p, needs in print_pdf.NEEDS.items() if needs <= finished
+             and all(g in figures for g in print_pdf.FIGURES[p])}
+    if not ready - prepared:
         return set()
     rep = render_run(run, {**{g: [] for g in figure_groups.GROUPS}, **figures})
-    return {p for p in todo if print_pdf.prepare(rep.print_html, p, print_pdf.FIRST_PAGE[p], cache)}
+    return print_pdf.prepare(rep.print_html, ready, cache)
 
 
 def serve(conn, run_dir: str, pdf: bool) -> None:
@@ -165,7 +170,7 @@ def serve(conn, run_dir: str, pdf: bool) -> None:
             _, groups, metrics, finished = msg
             t0 = time.perf_counter()
             try:
-                run = load_run(run_dir, {"kind": "run"}, metrics=metrics)
+                run = load_run(run_dir, {"kind": "run"}, metrics=json.loads(metrics))
                 figures.update(figure_groups.render(run, groups))
                 t1 = time.perf_counter()
                 busy["figures"] += t1 - t0

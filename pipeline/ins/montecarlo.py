@@ -302,13 +302,27 @@ def single_source_cases() -> dict:
     }
 
 
-def linear_vs_nonlinear(imu: im.ImuIncrements, mechanization: str, config: InsConfig, sm=None) -> dict:
+def single_source_replicas(imu: im.ImuIncrements, mechanization: str, config: InsConfig) -> dict:
+    """The nonlinear half of :func:`linear_vs_nonlinear`: each :func:`single_source_cases`
+    source through the replica (``case -> errors (M+1, 9)`` at every IMU epoch).  Needs only
+    the truth, so it can run before (and beside) the covariance analysis."""
+    out = {}
+    for case, (_, _, kw, x0) in single_source_cases().items():
+        rep = replica.run(imu, mechanization, rz.deterministic(imu, x0=x0, **kw), vertical=config.vertical,
+                          baro_tau_s=config.baro_tau_s, baro_order=config.baro_order, out_every=1)
+        out[case] = rep.err[0]
+    return out
+
+
+def linear_vs_nonlinear(imu: im.ImuIncrements, mechanization: str, config: InsConfig, sm=None,
+                        nonlinear: dict | None = None) -> dict:
     """Each :func:`single_source_cases` source through the nonlinear replica and the linear
     model of the same system: per state, max |nonlinear − linear| / peak |linear|.
 
     ``sm``: the covariance analysis' step model of ``imu.truth``, reused when it is of this
     replica's model (then the check covers the very steps the covariance σ was propagated on);
-    otherwise fixed 1 s steps are built here."""
+    otherwise fixed 1 s steps are built here.  ``nonlinear``: the replica runs of
+    :func:`single_source_replicas`, if made already."""
     from pipeline.model import covariance as cv
     from pipeline.model.error_model import Kinematics
 
@@ -317,12 +331,12 @@ def linear_vs_nonlinear(imu: im.ImuIncrements, mechanization: str, config: InsCo
     if not (sm is not None and sm.config == model and sm.index[-1] == len(imu.truth.t_s) - 1
             and np.array_equal(sm.t_s, imu.truth.t_s[sm.index])):
         sm = cv.step_model(Kinematics.from_trajectory(imu.truth), imu.truth.t_s, model, 1.0)
+    if nonlinear is None:
+        nonlinear = single_source_replicas(imu, mechanization, config)
     out = {}
     for case, (src, values, kw, x0) in single_source_cases().items():
         t, xl, idx = linear_mean(imu.truth, model, src, values, x0=x0, sm=sm)
-        rep = replica.run(imu, mechanization, rz.deterministic(imu, x0=x0, **kw), vertical=config.vertical,
-                          baro_tau_s=config.baro_tau_s, baro_order=config.baro_order, out_every=1)
-        xn = rep.err[0, idx, :n]
+        xn = nonlinear[case][idx, :n]
         peak = np.max(np.abs(xl), axis=0)
         with np.errstate(divide="ignore", invalid="ignore"):
             rel = np.where(peak > 0, np.max(np.abs(xn - xl), axis=0) / peak, 0.0)

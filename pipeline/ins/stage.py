@@ -130,10 +130,14 @@ def start_montecarlo(ctx) -> None:
 
     cfg, sources, imu = _setup(ctx)
     pool = ThreadPoolExecutor(1, thread_name_prefix="inspipe-montecarlo")  # in order: run 0s, then batches
-    first = {mech: pool.submit(_run_zero, imu, sources, cfg, mech).result for mech in cfg.mechanizations}
-    batch = {mech: pool.submit(M.monte_carlo, imu, sources, cfg, mech).result for mech in cfg.mechanizations}
+    mechs = cfg.mechanizations
+    first = {mech: pool.submit(_run_zero, imu, sources, cfg, mech).result for mech in mechs}
+    batch = {mech: pool.submit(M.monte_carlo, imu, sources, cfg, mech).result for mech in mechs}
+    closure = {mech: pool.submit(M.closure, imu, mech, cfg.vertical, output_interval_s=cfg.output_interval_s).result
+               for mech in mechs}
+    single = {mech: pool.submit(M.single_source_replicas, imu, mech, cfg).result for mech in mechs}
     pool.shutdown(wait=False)
-    ctx.records["montecarlo_started"] = (cfg, imu, batch)
+    ctx.records["montecarlo_started"] = (cfg, imu, batch, closure, single)
     ctx.records["replica_files"] = ReplicaFiles(ctx, cfg, imu, first, batch)
 
 
@@ -143,11 +147,14 @@ def stage_montecarlo(ctx) -> None:
     sources = ctx.records["error_sources"]
     started = ctx.records.pop("montecarlo_started", None)
     if started is not None:
-        cfg, imu, batch = started
+        cfg, imu, batch, closure_runs, single = started
     else:  # not started early: in the foreground now
         cfg, _, imu = _setup(ctx)
         done = {mech: M.monte_carlo(imu, sources, cfg, mech) for mech in cfg.mechanizations}
         batch = {mech: (lambda m=mech: done[m]) for mech in cfg.mechanizations}
+        closure_runs = {mech: (lambda m=mech: M.closure(imu, m, cfg.vertical, output_interval_s=cfg.output_interval_s))
+                        for mech in cfg.mechanizations}
+        single = {mech: (lambda m=mech: None) for mech in cfg.mechanizations}
         ctx.records["replica_files"] = ReplicaFiles(ctx, cfg, imu, {m: (lambda: None) for m in batch}, batch)
     files = ctx.records["replica_files"]
     closure, mc_metrics, checks = {}, {"runs": cfg.runs, "seed": cfg.seed}, []
@@ -156,8 +163,7 @@ def stage_montecarlo(ctx) -> None:
                                                          "on_divergence", "confidence")}
     run_steps, elapsed = 0, 0.0
     for mech in cfg.mechanizations:
-        c = M.closure(imu, mech, cfg.vertical, output_interval_s=cfg.output_interval_s)
-        closure[mech] = c.to_metrics()
+        closure[mech] = closure_runs[mech]().to_metrics()
         checks.append({"name": f"closure {mech}: horizontal drift, ideal IMU", "unit": "m/h",
                        "value": closure[mech]["horizontal_m_per_h"], "bound": CLOSURE_BOUND_M_PER_H,
                        "pass": closure[mech]["horizontal_m_per_h"] <= CLOSURE_BOUND_M_PER_H})
@@ -181,7 +187,7 @@ def stage_montecarlo(ctx) -> None:
             {"name": f"Monte Carlo {mech}: largest |sample mean| (≤ bound)", "unit": "σ/√N",
              "value": float(np.abs(cons.mean_z).max()), "bound": cons.z_max, "pass": bool(cons.mean_ok.all())},
         ]
-        lvn = M.linear_vs_nonlinear(imu, mech, cfg, ctx.records.get("covariance_step_model"))
+        lvn = M.linear_vs_nonlinear(imu, mech, cfg, ctx.records.get("covariance_step_model"), single[mech]())
         ctx.metrics.setdefault("linear_vs_nonlinear", {})[mech] = lvn
         worst = max(lvn.values(), key=lambda d: d["worst_rel_of_peak"])
         checks.append({"name": f"linear vs nonlinear {mech}: worst state of the single-source cases "
