@@ -121,10 +121,9 @@ STAGES: list[tuple[str, Callable[[RunContext], None]]] = [
     ("truth", stage_truth),
     ("covariance", _lazy("pipeline.model.analysis", "stage_covariance")),
     ("budget", _lazy("pipeline.model.analysis", "stage_budget")),
-    # the exports need the Monte Carlo's run 0 only, which is computed first (EARLY_STARTS):
-    # they run while the rest of the Monte Carlo is still in the background
-    ("exports", _lazy("pipeline.io.stage", "stage_exports")),
     ("montecarlo", _lazy("pipeline.ins.stage", "stage_montecarlo")),
+    # the report's results are laid out (reports.worker) while the exports are written
+    ("exports", _lazy("pipeline.io.stage", "stage_exports")),
 ]
 
 

@@ -123,8 +123,15 @@ def check_labels(fig: Figure, key: str) -> tuple[tuple[str, ...], ...]:
 
 
 def finish(fig: Figure, key: str, caption: str) -> Fig:
-    """Check the labels, render to PNG, return the record."""
+    """Check the labels, render to PNG (opaque RGB: the figures have a white background, and a
+    PDF needs an alpha channel split into a separate mask), return the record."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from PIL import Image
+
     labels = check_labels(fig, key)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    rgb = np.asarray(canvas.buffer_rgba())[..., :3]
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=DPI, metadata={"Software": None})
+    Image.fromarray(rgb, "RGB").save(buf, format="PNG", dpi=(DPI, DPI))
     return Fig(key=key, caption=caption, png=buf.getvalue(), labels=labels)

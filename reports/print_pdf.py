@@ -5,7 +5,7 @@ scenario and flight sections (long per-segment tables, four figures) are a third
 only on the truth flight and the scenario.  The print rendering of the report
 (:func:`reports.build.render_run`, ``print_html``) therefore marks its parts
 (``<!--print-part:NAME-->``): ``front`` (title and summary), ``flight`` (scenario and flight
-sections), ``notes`` (the model) and ``rest`` (the results).  Each part is laid out as a document of its own, its page numbers
+sections), ``notes`` (the model), ``results`` (errors, budget, checks) and ``provenance``.  Each part is laid out as a document of its own, its page numbers
 starting where the previous part ends, and the pages are joined into one PDF (internal links,
 bookmarks and running headers carry over).
 
@@ -19,12 +19,14 @@ from __future__ import annotations
 
 import re
 
-PARTS = ("front", "flight", "notes", "rest")
+PARTS = ("front", "flight", "notes", "results", "provenance")
 MARK = "<!--print-part:{}-->"
 #: parts that can be laid out ahead of the build: the pipeline stages whose outputs they show
-#: and the figure groups (reports.figure_groups) they hold
-NEEDS = {"flight": frozenset({"truth", "covariance"}), "notes": frozenset({"truth", "covariance"})}
-FIGURES = {"flight": ("flight",), "notes": ()}
+#: and the figure groups (reports.figure_groups) they hold.  The front (the summary quotes
+#: metrics.json's hash) and the provenance (the run's manifest) are laid out at the build.
+NEEDS = {"flight": frozenset({"truth", "covariance"}), "notes": frozenset({"truth", "covariance"}),
+         "results": frozenset({"truth", "covariance", "budget", "montecarlo"})}
+FIGURES = {"flight": ("flight",), "notes": (), "results": ("errors", "budget", "checks")}
 FRONT_PAGES = 1  # the title page, as ahead-of-time layout assumes (else those parts are laid out again)
 _TITLE = re.compile(r"<title>(.*?)</title>", re.S)
 

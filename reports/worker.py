@@ -184,11 +184,12 @@ def serve(conn, run_dir: str, pdf: bool) -> None:
                 t0 = time.perf_counter()
                 rep = render_run(load_run(run_dir, msg[1]), figures)
                 t1 = time.perf_counter()
+                hits = parts.hits
                 data = print_pdf.print_pdf(rep.print_html, parts) if pdf else None
                 t2 = time.perf_counter()
                 out = Rendered(rep.html, rep.figures, data,
                                {**busy, "html": t1 - t0, "pdf": t2 - t1, "late_figures": rep.timings_s["figures"]},
-                               {"pdf_parts_reused": parts.hits})
+                               {"pdf_parts_reused": parts.hits - hits})
                 conn.send(("ok", out))
             except BaseException:  # noqa: BLE001 - reported to the runner, which builds the report itself
                 try:

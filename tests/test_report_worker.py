@@ -23,6 +23,7 @@ SCENARIO = "c172p_short"
 AFTER = {"truth": ("scenario", "aircraft", "flight_hash", "flight"),
          "covariance": ("imu", "covariance"), "budget": ("budget",),
          "montecarlo": ("closure", "montecarlo", "checks", "linear_vs_nonlinear"), "exports": ("exports",)}
+# (the runner's stage order: pipeline.runner.STAGES)
 
 
 def _scenario():
@@ -77,7 +78,7 @@ def test_worker_report_equals_the_single_process_report(worker_run):
         assert a.png == b.png, f"figure {a.key} differs"
     assert _normalized(got.html) == _normalized(want.html)
     assert got.timings_s["late_figures"] < got.timings_s["figures"]  # they were made early
-    assert got.counts["pdf_parts_reused"] == 2  # flight and notes parts were laid out while stages ran
+    assert got.counts["pdf_parts_reused"] == 3  # flight, notes and results were laid out while stages ran
     from io import BytesIO
 
     from reports.print_pdf import print_pdf
@@ -98,12 +99,12 @@ def test_pdf_parts_number_on_and_a_changed_part_is_laid_out_again(worker_run):
     pages = pypdf.PdfReader(BytesIO(pdf)).pages
     assert [p.extract_text().rstrip().rsplit("\n", 1)[-1] for p in pages] == [f"page {i + 1}" for i in range(len(pages))]
     names = [n for n, _ in P.split(rep.print_html)[1]]
-    assert names == ["front", "flight", "notes", "rest"] and cache.hits == 0
+    assert names == ["front", "flight", "notes", "results", "provenance"] and cache.hits == 0
     P.print_pdf(rep.print_html, cache)
-    assert cache.hits == 4
+    assert cache.hits == 5
     changed = rep.print_html.replace("Maneuver table (flown)", "Maneuver table (as flown)")
     P.print_pdf(changed, cache)
-    assert cache.hits == 7  # front, notes and rest reused, the changed flight part laid out again
+    assert cache.hits == 9  # all but the changed flight part reused (its page count is unchanged)
 
 
 def test_early_figure_groups_equal_late_ones(worker_run):

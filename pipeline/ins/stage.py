@@ -55,16 +55,12 @@ def _covariance_for(ctx, cfg: InsConfig, mech: str, imu):
 
 class ReplicaFiles:
     """The replica files the exports read (``ins_<mechanization>.npz``, ``errors.npz``,
-    ``imu.npz``): of each mechanization, Monte Carlo run 0 (the first run that did not diverge),
-    written once, as soon as it exists.
+    ``imu.npz``): of each mechanization, Monte Carlo run 0 (the first run that did not
+    diverge), written once.  ``batch[mech]()`` gives that mechanization's Monte Carlo."""
 
-    ``first[mech]()`` gives a one-run Monte Carlo of run 0 (or None if it diverged) and
-    ``batch[mech]()`` the whole Monte Carlo; run 0 is seeded by its own spawn key, so both give
-    the same run 0 bit for bit, and :meth:`check` proves it for each run."""
-
-    def __init__(self, ctx, cfg: InsConfig, imu, first: dict, batch: dict):
-        self.ctx, self.cfg, self.imu, self.first, self.batch = ctx, cfg, imu, first, batch
-        self.written: dict = {}  # mech -> (run index, err (K, 9))
+    def __init__(self, ctx, cfg: InsConfig, imu, batch: dict):
+        self.ctx, self.cfg, self.imu, self.batch = ctx, cfg, imu, batch
+        self.written: dict = {}  # mech -> run index
 
     def ensure(self) -> None:
         from pipeline.io.adapters import REPLICA_ERROR_KEYS, solution_from_errors
@@ -73,40 +69,16 @@ class ReplicaFiles:
             return
         ctx, traj = self.ctx, self.ctx.records["truth"]
         for mech in self.cfg.mechanizations:
-            one = self.first[mech]()
-            if one is not None:
-                run, err, t_s = 0, one.err[0], one.t_s
-            else:
-                mc = self.batch[mech]()
-                run = _first_good(mc)
-                err, t_s = mc.err[run], mc.t_s
-            ctx.write_npz(f"ins_{mech}.npz", **vars(solution_from_errors(err, t_s, traj)))
+            mc = self.batch[mech]()
+            good = np.flatnonzero(np.all(np.isfinite(mc.err.reshape(mc.runs, -1)), axis=1))
+            run = int(good[0])
+            ctx.write_npz(f"ins_{mech}.npz", **vars(solution_from_errors(mc.err[run], mc.t_s, traj)))
             if mech == self.cfg.mechanizations[0]:
-                ctx.write_npz("errors.npz", t_s=t_s, **{k: err[:, i] for i, k in enumerate(REPLICA_ERROR_KEYS)})
-            self.written[mech] = (run, err)
+                ctx.write_npz("errors.npz", t_s=mc.t_s,
+                              **{k: mc.err[run, :, i] for i, k in enumerate(REPLICA_ERROR_KEYS)})
+            self.written[mech] = run
         imu = self.imu
         ctx.write_npz("imu.npz", t_s=imu.t_s[1:], omega_ib_b=imu.dtheta_b / imu.dt_s, f_ib_b=imu.dv_b / imu.dt_s)
-
-    def check(self, mech: str, mc) -> None:
-        """The run written is the Monte Carlo's run 0, bit for bit (else a bug: RuntimeError)."""
-        run, err = self.written[mech]
-        if run != _first_good(mc) or not np.array_equal(err, mc.err[run], equal_nan=True):
-            raise RuntimeError(f"internal: the {mech} solution written for the exports is not Monte Carlo run {run}")
-
-
-def _first_good(mc) -> int:
-    good = np.flatnonzero(np.all(np.isfinite(mc.err.reshape(mc.runs, -1)), axis=1))
-    return int(good[0])
-
-
-def _run_zero(imu, sources, cfg: InsConfig, mech: str):
-    """Monte Carlo run 0 alone (None if it diverges: the whole Monte Carlo then decides)."""
-    from pipeline.usererror import UserError
-
-    try:
-        return M.monte_carlo(imu, sources, dataclasses.replace(cfg, runs=1, workers=1), mech)
-    except UserError:
-        return None
 
 
 def _setup(ctx):
@@ -122,23 +94,21 @@ def _setup(ctx):
 def start_montecarlo(ctx) -> None:
     """Runner hook, as soon as the truth is flown: start the replica runs in the background (they
     need only the truth and the scenario; their numba kernels run without the GIL), so that they
-    use the cores the covariance analysis leaves idle: first run 0 of each mechanization alone
-    (for the exports, which then need not wait for the whole Monte Carlo: ``records
-    ["replica_files"]``), then the Monte Carlo.  :func:`stage_montecarlo` collects them; the
-    results are those of a foreground run."""
+    use the cores the covariance analysis leaves idle: the Monte Carlo, the closure run and the
+    single-source runs of the linear-vs-nonlinear check of each mechanization.
+    :func:`stage_montecarlo` collects them; the results are those of a foreground run."""
     from concurrent.futures import ThreadPoolExecutor
 
     cfg, sources, imu = _setup(ctx)
-    pool = ThreadPoolExecutor(1, thread_name_prefix="inspipe-montecarlo")  # in order: run 0s, then batches
+    pool = ThreadPoolExecutor(1, thread_name_prefix="inspipe-montecarlo")  # one after the other
     mechs = cfg.mechanizations
-    first = {mech: pool.submit(_run_zero, imu, sources, cfg, mech).result for mech in mechs}
     batch = {mech: pool.submit(M.monte_carlo, imu, sources, cfg, mech).result for mech in mechs}
     closure = {mech: pool.submit(M.closure, imu, mech, cfg.vertical, output_interval_s=cfg.output_interval_s).result
                for mech in mechs}
     single = {mech: pool.submit(M.single_source_replicas, imu, mech, cfg).result for mech in mechs}
     pool.shutdown(wait=False)
     ctx.records["montecarlo_started"] = (cfg, imu, batch, closure, single)
-    ctx.records["replica_files"] = ReplicaFiles(ctx, cfg, imu, first, batch)
+    ctx.records["replica_files"] = ReplicaFiles(ctx, cfg, imu, batch)
 
 
 def stage_montecarlo(ctx) -> None:
@@ -155,7 +125,7 @@ def stage_montecarlo(ctx) -> None:
         closure_runs = {mech: (lambda m=mech: M.closure(imu, m, cfg.vertical, output_interval_s=cfg.output_interval_s))
                         for mech in cfg.mechanizations}
         single = {mech: (lambda m=mech: None) for mech in cfg.mechanizations}
-        ctx.records["replica_files"] = ReplicaFiles(ctx, cfg, imu, {m: (lambda: None) for m in batch}, batch)
+        ctx.records["replica_files"] = ReplicaFiles(ctx, cfg, imu, batch)
     files = ctx.records["replica_files"]
     closure, mc_metrics, checks = {}, {"runs": cfg.runs, "seed": cfg.seed}, []
     mc_metrics["config"] = {k: getattr(cfg, k) for k in ("mechanization", "imu_rate_hz", "vertical", "baro_tau_s",
@@ -194,10 +164,9 @@ def stage_montecarlo(ctx) -> None:
                                f"({worst['worst_state']}), |difference| / peak", "unit": "-",
                        "value": worst["worst_rel_of_peak"], "bound": LINEAR_BOUND,
                        "pass": worst["worst_rel_of_peak"] <= LINEAR_BOUND})
-        files.ensure()  # no-op when the exports have had them written already
-        files.check(mech, mc)
         if mech == cfg.mechanizations[0]:
             ctx.write_npz("montecarlo.npz", **montecarlo_arrays(mc, cov_t, cov_sigma))
+    files.ensure()
     ctx.seeds["montecarlo"] = cfg.seed
     ctx.metrics["closure"] = closure
     ctx.metrics["montecarlo"] = mc_metrics
