@@ -66,16 +66,15 @@ class RunContext:
 
 def stage_truth(ctx: RunContext) -> None:
     """Fly the truth (in a forked child, while this process warms up for the analysis stages
-    when they are to run: :mod:`pipeline.flight.aside`, :mod:`pipeline.warmup`)."""
+    and starts the report worker: :mod:`pipeline.flight.aside`, :mod:`pipeline.warmup`)."""
     from pipeline.flight.aside import fly_aside
 
     scn = ctx.scn
     bar = Progress(f"truth {scn.name}", None, enabled=not ctx.quiet)
-    analysis = ctx.records.get("warm_up")
     traj = fly_aside(scn, ctx.rd.file("truth.npz"),
                      progress=lambda t, seg: bar.update(t, f"t={t:6.0f} s seg {seg + 1}/{len(scn.segments)}"),
                      close=lambda tr: bar.close(f"{tr.duration_s:.0f} s of flight"),
-                     meanwhile=analysis)
+                     meanwhile=ctx.records.get("while_flying"))
     ctx._add("truth.npz")
     if ctx.csv:
         traj.to_csv(ctx.rd.file("truth.csv"))
@@ -154,13 +153,25 @@ def run_scenario(scn: Scenario, out: Path, csv: bool = False, quiet: bool = Fals
     atomic_write_text(rd.file("scenario.toml"), scn.source_text)
     ctx._add("scenario.toml")
     report = report and sections["outputs"].report and (only is None or "report" in only)
-    if only is None or {"covariance", "montecarlo"} & set(only):
-        from pipeline.warmup import warm_up
+    warm = only is None or bool({"covariance", "montecarlo"} & set(only))
 
-        ctx.records["warm_up"] = lambda: warm_up(scn, sections)
-    worker = _start_report_worker(rd.path) if report and report_process else None
+    def while_flying() -> None:
+        """On the core JSBSim leaves free (pipeline.flight.aside): warm this process up, then
+        start the report worker (one after the other, so that the flight keeps its core)."""
+        if warm:
+            from pipeline.warmup import warm_up
+
+            try:
+                warm_up(scn, sections)
+            except Exception:  # noqa: BLE001 - an optimisation; the stages report real problems
+                pass
+        if report and report_process:
+            ctx.records["report_worker"] = _start_report_worker(rd.path)
+
+    ctx.records["while_flying"] = while_flying
     try:
-        _run_stages(ctx, only, worker)
+        _run_stages(ctx, only)
+        worker = ctx.records.get("report_worker")
         ctx.metrics["timings_s"] = ctx.timings_s
         ctx.write_json("metrics.json", ctx.metrics)
         manifest = {"kind": "run", "scenario": scn.name, "aircraft": scn.aircraft, "version": __version__,
@@ -171,13 +182,13 @@ def run_scenario(scn: Scenario, out: Path, csv: bool = False, quiet: bool = Fals
         if report:
             _build_report(ctx, manifest, worker)
     finally:
-        if worker is not None:
-            worker.close()
+        if ctx.records.get("report_worker") is not None:
+            ctx.records["report_worker"].close()
     rd.finish(manifest)
     return summary(ctx, out)
 
 
-def _run_stages(ctx: RunContext, only, worker) -> None:
+def _run_stages(ctx: RunContext, only) -> None:
     finished = []
     for name, fn in STAGES:
         if only is not None and name not in only:
@@ -197,6 +208,7 @@ def _run_stages(ctx: RunContext, only, worker) -> None:
             for later, start in EARLY_STARTS.items():
                 if only is None or later in only:
                     start(ctx)
+        worker = ctx.records.get("report_worker")
         if worker is not None:
             worker.offer(finished, ctx.metrics)
 
