@@ -204,7 +204,11 @@ def main(argv=None) -> int:
     """``python -m reports.worker FD RUN_DIR PDF``: serve the runner on the socket ``FD``."""
     from reports import worker  # not __main__: what it sends must unpickle as reports.worker.*
 
+    import signal
+
     fd, run_dir, pdf = (argv if argv is not None else sys.argv[1:])
+    # Ctrl-C reaches the whole process group: the run handles it and closes this worker's socket
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     worker.serve(Connection(int(fd)), run_dir, pdf == "1")
     return 0
 

@@ -45,31 +45,12 @@ def fly_aside(scn, path: Path, progress: Callable | None = None, close: Callable
     r, w = os.pipe()
     parent = os.getpid()
     pid = os.fork()
-    if pid == 0:  # the child: fly, save, report, and leave without running the parent's exit code
-        os.close(r)
-        code = 0
+    if pid == 0:  # the child: fly, save, report, and never return into the parent's code
         try:
-            def prog(t, seg):
-                if os.getppid() != parent:  # the run was killed: do not finish its files
-                    os._exit(1)
-                if progress is not None:
-                    progress(t, seg)
-
-            traj = make_truth(scn, progress=prog)
-            traj.save(path)
-            if close is not None:
-                close(traj)
-            msg = ("ok", None)
-        except BaseException as exc:  # noqa: BLE001 - handed to the parent, which raises it
-            msg = ("error", exc)
-            code = 1
-        try:
-            data = pickle.dumps(msg)
-        except Exception:  # noqa: BLE001 - an exception that does not pickle
-            data = pickle.dumps(("error", RuntimeError(f"{type(msg[1]).__name__}: {msg[1]}")))
-        with os.fdopen(w, "wb") as fh:
-            fh.write(data)
-        os._exit(code)
+            os.close(r)
+            _child(scn, path, progress, close, parent, w)
+        finally:
+            os._exit(0)
     os.close(w)
     try:
         _quietly(meanwhile)
@@ -85,6 +66,39 @@ def fly_aside(scn, path: Path, progress: Callable | None = None, close: Callable
     if kind != "ok":
         raise exc
     return trajectory.load(path)
+
+
+def _child(scn, path: Path, progress, close, parent: int, w: int) -> None:
+    from pipeline.flight.truth import make_truth
+
+    def orphaned() -> bool:
+        return os.getppid() != parent  # the run was killed: do not finish its files
+
+    def prog(t, seg):
+        if orphaned():
+            os._exit(1)
+        if progress is not None:
+            progress(t, seg)
+
+    try:
+        traj = make_truth(scn, progress=prog)
+        if orphaned():
+            os._exit(1)
+        traj.save(path)
+        if close is not None:
+            close(traj)
+        msg = ("ok", None)
+    except BaseException as exc:  # noqa: BLE001 - handed to the parent, which raises it
+        msg = ("error", exc)
+    try:
+        data = pickle.dumps(msg)
+    except Exception:  # noqa: BLE001 - an exception that does not pickle
+        data = pickle.dumps(("error", RuntimeError(f"{type(msg[1]).__name__}: {msg[1]}")))
+    try:
+        with os.fdopen(w, "wb") as fh:
+            fh.write(data)
+    except OSError:  # the parent is gone
+        os._exit(1)
 
 
 def _quietly(fn) -> None:
