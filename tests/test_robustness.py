@@ -40,7 +40,8 @@ def _physics(run_dir) -> dict:
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     out = tmp_path_factory.mktemp("ref") / "run"
-    t0 = time.perf_counter()
+    subprocess.run(_cmd(out), env=_env(), check=True, capture_output=True, timeout=600)  # compiles, caches
+    t0 = time.perf_counter()  # the wall time of a warm run: the kills below land inside one
     subprocess.run(_cmd(out), env=_env(), check=True, capture_output=True, timeout=600)
     return out, time.perf_counter() - t0
 
@@ -56,7 +57,9 @@ def test_sigkill_at_random_points_then_rerun(tmp_path, reference):
             proc.send_signal(signal.SIGKILL)
         proc.wait()
         if proc.returncode == -signal.SIGKILL:
-            assert not rundir.is_complete(out), f"killed at {delay:.1f} s yet run.json exists"
+            if rundir.is_complete(out):  # killed while the finished run was exiting: then it is whole
+                listed = json.loads((out / "run.json").read_text())["artifacts"]
+                assert all((out / a).exists() for a in listed), f"killed at {delay:.1f} s: run.json lists missing files"
             for p in out.iterdir():  # every artifact with its own name is whole (atomic rename)
                 if p.suffix == ".npz" and not p.name.startswith("."):
                     with np.load(p) as z:
