@@ -148,8 +148,10 @@ def _prepare_parts(run, figures: dict, finished: set, prepared: set, cache) -> s
 
 
 def serve(conn, run_dir: str, pdf: bool) -> None:
-    """The worker's loop: ``("figures", groups, metrics)``, ``("build", manifest)``,
-    ``("stop",)``; returns when told to stop or when the runner is gone (end of the pipe)."""
+    """The worker's loop: ``("figures", groups, metrics_json, finished_stages)`` (render those
+    figure groups, lay out the print parts that are ready), ``("build", manifest)`` (answer
+    ``("ok", Rendered)`` or ``("error", traceback)``), ``("stop",)``; returns when told to stop
+    or when the runner is gone (end of the socket)."""
     from reports import figure_groups, print_pdf
     from reports.build import render_run
     from reports.rundata import load_run
