@@ -214,7 +214,8 @@ def _run_stages(ctx: RunContext, only) -> None:
 
 
 def _start_report_worker(path: Path):
-    """A :class:`reports.worker.ReportWorker` when it can help (more than one core) and start."""
+    """A started :class:`reports.worker.ReportWorker`, or None on a single core (where it cannot
+    help) or if it cannot start."""
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     if cores < 2:
         return None

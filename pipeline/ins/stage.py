@@ -53,42 +53,21 @@ def _covariance_for(ctx, cfg: InsConfig, mech: str, imu):
     return res.t_s, res.sigma
 
 
-class ReplicaFiles:
-    """The replica files the exports read (``ins_<mechanization>.npz``, ``errors.npz``,
-    ``imu.npz``): of each mechanization, Monte Carlo run 0 (the first run that did not
-    diverge), written once.  ``batch[mech]()`` gives that mechanization's Monte Carlo."""
+def _write_replica_files(ctx, cfg: InsConfig, imu, mcs: dict) -> None:
+    """The files the exports read: of each mechanization, the solution of Monte Carlo run 0 (the
+    first run that did not diverge, ``ins_<mechanization>.npz``; its error states for the first
+    mechanization, ``errors.npz``), and the IMU (``imu.npz``)."""
+    from pipeline.io.adapters import REPLICA_ERROR_KEYS, solution_from_errors
 
-    def __init__(self, ctx, cfg: InsConfig, imu, batch: dict):
-        self.ctx, self.cfg, self.imu, self.batch = ctx, cfg, imu, batch
-        self.written: dict = {}  # mech -> run index
-
-    def ensure(self) -> None:
-        from pipeline.io.adapters import REPLICA_ERROR_KEYS, solution_from_errors
-
-        if self.written:
-            return
-        ctx, traj = self.ctx, self.ctx.records["truth"]
-        for mech in self.cfg.mechanizations:
-            mc = self.batch[mech]()
-            good = np.flatnonzero(np.all(np.isfinite(mc.err.reshape(mc.runs, -1)), axis=1))
-            run = int(good[0])
-            ctx.write_npz(f"ins_{mech}.npz", **vars(solution_from_errors(mc.err[run], mc.t_s, traj)))
-            if mech == self.cfg.mechanizations[0]:
-                ctx.write_npz("errors.npz", t_s=mc.t_s,
-                              **{k: mc.err[run, :, i] for i, k in enumerate(REPLICA_ERROR_KEYS)})
-            self.written[mech] = run
-        imu = self.imu
-        ctx.write_npz("imu.npz", t_s=imu.t_s[1:], omega_ib_b=imu.dtheta_b / imu.dt_s, f_ib_b=imu.dv_b / imu.dt_s)
-
-
-def _setup(ctx):
-    from pipeline.errors.imu_grades import parse_imu_section
-
-    sections = ctx.records["sections"]
-    cfg = resolve_config(sections["ins"], ctx.scn.section("ins"), sections["analysis"])
-    sources = ctx.records.get("error_sources") or parse_imu_section(ctx.scn.section("imu"), f"{ctx.scn.path}: imu")
-    imu = im.synthesize(ctx.records["truth"], cfg.imu_rate_hz, where=cfg.where)
-    return cfg, sources, imu
+    traj = ctx.records["truth"]
+    for mech in cfg.mechanizations:
+        mc = mcs[mech]
+        good = np.flatnonzero(np.all(np.isfinite(mc.err.reshape(mc.runs, -1)), axis=1))
+        run = int(good[0])
+        ctx.write_npz(f"ins_{mech}.npz", **vars(solution_from_errors(mc.err[run], mc.t_s, traj)))
+        if mech == cfg.mechanizations[0]:
+            ctx.write_npz("errors.npz", t_s=mc.t_s, **{k: mc.err[run, :, i] for i, k in enumerate(REPLICA_ERROR_KEYS)})
+    ctx.write_npz("imu.npz", t_s=imu.t_s[1:], omega_ib_b=imu.dtheta_b / imu.dt_s, f_ib_b=imu.dv_b / imu.dt_s)
 
 
 def start_montecarlo(ctx) -> None:
@@ -99,7 +78,12 @@ def start_montecarlo(ctx) -> None:
     :func:`stage_montecarlo` collects them; the results are those of a foreground run."""
     from concurrent.futures import ThreadPoolExecutor
 
-    cfg, sources, imu = _setup(ctx)
+    from pipeline.errors.imu_grades import parse_imu_section
+
+    sections = ctx.records["sections"]
+    cfg = resolve_config(sections["ins"], ctx.scn.section("ins"), sections["analysis"])
+    sources = ctx.records.get("error_sources") or parse_imu_section(ctx.scn.section("imu"), f"{ctx.scn.path}: imu")
+    imu = im.synthesize(ctx.records["truth"], cfg.imu_rate_hz, where=cfg.where)
     pool = ThreadPoolExecutor(1, thread_name_prefix="inspipe-montecarlo")  # one after the other
     mechs = cfg.mechanizations
     batch = {mech: pool.submit(M.monte_carlo, imu, sources, cfg, mech).result for mech in mechs}
@@ -108,25 +92,14 @@ def start_montecarlo(ctx) -> None:
     single = {mech: pool.submit(M.single_source_replicas, imu, mech, cfg).result for mech in mechs}
     pool.shutdown(wait=False)
     ctx.records["montecarlo_started"] = (cfg, imu, batch, closure, single)
-    ctx.records["replica_files"] = ReplicaFiles(ctx, cfg, imu, batch)
 
 
 def stage_montecarlo(ctx) -> None:
     from reports.contract import montecarlo_arrays
 
-    sources = ctx.records["error_sources"]
-    started = ctx.records.pop("montecarlo_started", None)
-    if started is not None:
-        cfg, imu, batch, closure_runs, single = started
-    else:  # not started early: in the foreground now
-        cfg, _, imu = _setup(ctx)
-        done = {mech: M.monte_carlo(imu, sources, cfg, mech) for mech in cfg.mechanizations}
-        batch = {mech: (lambda m=mech: done[m]) for mech in cfg.mechanizations}
-        closure_runs = {mech: (lambda m=mech: M.closure(imu, m, cfg.vertical, output_interval_s=cfg.output_interval_s))
-                        for mech in cfg.mechanizations}
-        single = {mech: (lambda m=mech: None) for mech in cfg.mechanizations}
-        ctx.records["replica_files"] = ReplicaFiles(ctx, cfg, imu, batch)
-    files = ctx.records["replica_files"]
+    if "montecarlo_started" not in ctx.records:  # the runner did not start it early: now
+        start_montecarlo(ctx)
+    cfg, imu, batch, closure_runs, single = ctx.records.pop("montecarlo_started")
     closure, mc_metrics, checks = {}, {"runs": cfg.runs, "seed": cfg.seed}, []
     mc_metrics["config"] = {k: getattr(cfg, k) for k in ("mechanization", "imu_rate_hz", "vertical", "baro_tau_s",
                                                          "baro_order", "runs", "seed", "output_interval_s",
@@ -166,7 +139,7 @@ def stage_montecarlo(ctx) -> None:
                        "pass": worst["worst_rel_of_peak"] <= LINEAR_BOUND})
         if mech == cfg.mechanizations[0]:
             ctx.write_npz("montecarlo.npz", **montecarlo_arrays(mc, cov_t, cov_sigma))
-    files.ensure()
+    _write_replica_files(ctx, cfg, imu, {mech: batch[mech]() for mech in cfg.mechanizations})
     ctx.seeds["montecarlo"] = cfg.seed
     ctx.metrics["closure"] = closure
     ctx.metrics["montecarlo"] = mc_metrics

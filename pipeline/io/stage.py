@@ -17,9 +17,6 @@ def stage_exports(ctx) -> None:
     if not (cfg.tlog or cfg.mcap):
         ctx.stages["exports"] = "skipped: [outputs] tlog = false and mcap = false"
         return
-    files = ctx.records.get("replica_files")  # the Monte Carlo's run 0, when it runs (pipeline.ins.stage)
-    if files is not None:
-        files.ensure()
     cov = ctx.records.get("covariance")
     if cov is not None:
         sig = sigma_from_covariance(cov)
