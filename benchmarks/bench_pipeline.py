@@ -30,6 +30,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 os.environ.setdefault("JSBSIM_DEBUG", "0")
 
 
+def _cpu_s() -> float:
+    """CPU time (user + system) of this process, its threads and its finished child processes."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def _one(minutes: float, runs: int, queue) -> None:
     from benchmarks.bench_truth import jsbsim_alone
     from benchmarks.flights import f16_flight
@@ -39,19 +46,23 @@ def _one(minutes: float, runs: int, queue) -> None:
     scn = f16_flight(minutes)
     scn = scenario.apply_overrides(scn, {"ins.runs": runs})
     with tempfile.TemporaryDirectory() as tmp:
+        c0 = _cpu_s()
         t0 = time.perf_counter()
         run_scenario(scn, Path(tmp) / "run", quiet=True)
         total = time.perf_counter() - t0
+        cpu = _cpu_s() - c0
         metrics = json.loads((Path(tmp) / "run" / "metrics.json").read_text())
         manifest = json.loads((Path(tmp) / "run" / "run.json").read_text())
     steps = int(round(metrics["flight"]["duration_s"] * scn.rate_hz))
+    c0 = time.process_time()
     alone = jsbsim_alone(scn, steps)
+    alone_cpu = time.process_time() - c0
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     # the report worker is a child process: its peak adds to the run's (an upper bound of the
     # two together; it is measured after the worker has exited)
     child_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
     queue.put({"minutes": metrics["flight"]["duration_s"] / 60, "steps": steps, "jsbsim_alone_s": alone,
-               "total_s": total, "timings_s": manifest.get("timings_s", {}), "peak_mb": peak_mb,
+               "total_s": total, "cpu_s": cpu, "jsbsim_alone_cpu_s": alone_cpu, "timings_s": manifest.get("timings_s", {}), "peak_mb": peak_mb,
                "child_mb": child_mb,
                "rates": manifest.get("performance", {})})
 
@@ -74,6 +85,9 @@ def main(argv=None) -> int:
         for stage, t in r["timings_s"].items():
             print(f"stage_{stage}_s {t:.3f}  ratio {t / a:.2f}x")
         print(f"total_s {r['total_s']:.3f}  ratio {r['total_s'] / a:.2f}x  (target <= 5x)")
+        ac = r["jsbsim_alone_cpu_s"]
+        print(f"cpu_s {r['cpu_s']:.3f}  ratio {r['cpu_s'] / ac:.2f}x  (CPU of the whole job, all processes and "
+              f"threads, over JSBSim alone's CPU {ac:.3f} s; target <= 5x)")
         for k, v in r["rates"].items():
             print(f"{k} {v:.4g}")
         print(f"peak_rss_mb {r['peak_mb'] + r['child_mb']:.0f}  (target <= 2048; run {r['peak_mb']:.0f} "

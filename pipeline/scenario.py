@@ -1,10 +1,12 @@
 """Scenario files (TOML): parse and validate into a typed :class:`Scenario`.
 
 The file format is documented field by field in ``aircraft_scenarios/README.md`` (generated from
-the schemas below by ``python -m pipeline.scenario --doc``, so the two cannot drift apart).
+the schemas below and the sections' own by ``python -m pipeline.config --doc``, so the two cannot
+drift apart).
 
-Sections ``imu``, ``ins``, ``analysis`` and ``outputs`` belong to later stages; each stage
-validates its own section (see :data:`SECTION_VALIDATORS`), and ``inspipe validate`` runs them all.
+This module checks the flight (aircraft, initial conditions, simulation, environment, segments)
+and keeps the later-stage sections (:data:`LATER_SECTIONS`) as raw tables;
+:func:`pipeline.config.resolve` checks those and builds the run's one resolved configuration.
 """
 from __future__ import annotations
 
@@ -15,7 +17,6 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 from pipeline.schema import REQUIRED, Field, check_table, unknown_key_error
 from pipeline.usererror import UserError
@@ -115,8 +116,7 @@ SEGMENT_FIELDS: dict[str, dict[str, Field]] = {
 SEGMENT_FIELDS = {k: {**_COMMON_SEGMENT, **v} for k, v in SEGMENT_FIELDS.items()}
 MAX_SEGMENTS = 10000
 
-# Later stages register a validator for their section: f(table, where) -> parsed object.
-SECTION_VALIDATORS: dict[str, Callable[[dict, str], object]] = {}
+#: tables kept raw here and resolved by :mod:`pipeline.config`
 LATER_SECTIONS = ("imu", "ins", "analysis", "outputs")
 
 
@@ -271,7 +271,7 @@ def apply_overrides(scn: Scenario, overrides: dict, where: str = "overrides") ->
     """A new scenario with dotted-key overrides applied, e.g. ``{"imu.grade": "tactical",
     "ins.mechanization": "strapdown", "name": "x"}``; validated like a file.  The new
     scenario's ``source_text`` is the resolved TOML (what a run directory stores)."""
-    from pipeline.toml_out import dumps
+    import tomli_w
 
     data = copy.deepcopy(scn.raw)
     for dotted, value in overrides.items():
@@ -283,7 +283,10 @@ def apply_overrides(scn: Scenario, overrides: dict, where: str = "overrides") ->
                 raise UserError(f"cannot override '{dotted}': '{k}' is not a table", where)
             node = nxt
         node[keys[-1]] = value
-    text = dumps(data)
+    try:
+        text = tomli_w.dumps(data)
+    except (TypeError, ValueError) as exc:  # a value TOML cannot hold (e.g. None)
+        raise UserError(f"cannot write the overridden scenario as TOML: {exc}", where) from None
     return from_dict(tomllib.loads(text), f"{scn.path} [{where}]", text)
 
 
@@ -295,36 +298,9 @@ def _check_rates(sim: dict, where: str) -> None:
                         f"{where}.sample_rate_hz")
 
 
-SECTION_OWNERS = ("pipeline.errors.imu_grades", "pipeline.model.config", "pipeline.ins.config",
-                  "pipeline.outputs")
-
-
-def load_section_owners() -> None:
-    """Import the modules that register the later-stage section validators."""
-    import importlib
-
-    for mod in SECTION_OWNERS:
-        importlib.import_module(mod)
-
-
-def validate_sections(scn: Scenario) -> dict:
-    """Run every later-stage validator on its section; return the parsed objects by section."""
-    load_section_owners()
-    out = {}
-    for name, fn in SECTION_VALIDATORS.items():
-        out[name] = fn(scn.section(name), f"{scn.path}: {name}")
-    return out
-
-
-def markdown_reference() -> str:
-    """The field-by-field reference of the scenario format (``aircraft_scenarios/README.md``)."""
-    from pipeline.schema import describe
-
-    def table(fields):
-        rows = ["| key | type | default | meaning |", "|---|---|---|---|"]
-        rows += [f"| `{k}` | {t} | {d} | {doc} |" for k, t, d, doc in describe(fields)]
-        return "\n".join(rows)
-
+def flight_reference(table) -> list[str]:
+    """The reference of the flight part of the format (lines of Markdown); ``table(fields)``
+    renders a field table.  :func:`pipeline.config.markdown_reference` adds the later sections."""
     parts = [
         "# Scenario files",
         "",
@@ -333,8 +309,9 @@ def markdown_reference() -> str:
         "names. Unknown keys, wrong types and out-of-range values are refused with one line naming",
         "the file and key (exit code 2). `inspipe validate FILE` checks a file without flying it.",
         "",
-        "This page is generated from the schemas in `pipeline/scenario.py`",
-        "(`python -m pipeline.scenario --doc > aircraft_scenarios/README.md`).",
+        "This page is generated from the declarations in `pipeline/scenario.py` and the section",
+        "modules that `pipeline/config.py` names (`python -m pipeline.config --doc >",
+        "aircraft_scenarios/README.md`).",
         "",
         "## Top level", "", table(TOP_FIELDS), "",
         "Aircraft: " + "; ".join(f"`{k}` ({c}: {d})" for k, (c, d) in SUPPORTED_AIRCRAFT.items()) + ".",
@@ -354,38 +331,4 @@ def markdown_reference() -> str:
     for kind, fields in SEGMENT_FIELDS.items():
         own = {k: v for k, v in fields.items() if k not in _COMMON_SEGMENT}
         parts += [f"### `type = \"{kind}\"` — ends on {ends[kind]}", "", table(own), ""]
-    parts += _later_sections_reference(table)
-    return "\n".join(parts)
-
-
-def _later_sections_reference(table) -> list[str]:
-    """Reference of the ``[imu]``, ``[analysis]``, ``[ins]`` and ``[outputs]`` sections, from the
-    schemas of the stages that own them."""
-    from pipeline.errors.imu_grades import section_doc
-    from pipeline.ins.config import INS_FIELDS
-    from pipeline.model.config import ANALYSIS_FIELDS
-    from pipeline.outputs import OUTPUT_FIELDS
-
-    imu_rows = ["| key | value | meaning |", "|---|---|---|"]
-    imu_rows += [f"| `{k.replace(' | ', '` or `')}` | {v} | {doc} |" for k, v, doc in section_doc()]
-    return [
-        "## `[imu]` (optional): error sources", "",
-        "A grade preset (figures cited in `pipeline/errors/imu_grades.toml`) with any figure",
-        "overridden; the unit is in the key (one spelling per quantity). Per-axis values are a",
-        "number (all axes) or `[x, y, z]`.", "",
-        "\n".join(imu_rows), "",
-        "## `[analysis]` (optional): the error model and covariance propagation", "",
-        table(ANALYSIS_FIELDS), "",
-        "## `[ins]` (optional): nonlinear replicas and Monte Carlo", "",
-        "Keys left out follow `[analysis]`: the same mechanization, and the vertical channel of its",
-        "state count (8 → altitude from outside, 9 → free inertial, 9 with `baro_tau_s` → baro-aided).", "",
-        table(INS_FIELDS), "",
-        "## `[outputs]` (optional): artifacts", "", table(OUTPUT_FIELDS), "",
-    ]
-
-
-if __name__ == "__main__":
-    import sys as _sys
-
-    if "--doc" in _sys.argv:
-        print(markdown_reference())
+    return parts

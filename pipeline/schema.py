@@ -36,6 +36,15 @@ class Field:
 
 REQUIRED = _REQUIRED
 
+
+@dataclass(frozen=True)
+class Derived:
+    """The default of a key that follows another one (e.g. ``[ins] mechanization`` follows
+    ``[analysis]``): :func:`check_table` leaves ``None`` for it and the section's resolver fills
+    it in; ``doc`` says from what (shown as the default in the generated reference)."""
+
+    doc: str
+
 _KIND_NAMES = {float: "a number", int: "an integer", str: "a string", bool: "true or false",
                list: "an array", dict: "a table"}
 
@@ -92,7 +101,7 @@ def check_table(table: Any, fields: Mapping[str, Field], where: str) -> dict:
         elif field.required:
             raise UserError(f"missing required key ({field.doc or _KIND_NAMES.get(field.kind, '')})", loc)
         else:
-            out[key] = field.default
+            out[key] = None if isinstance(field.default, Derived) else field.default
     return out
 
 
@@ -106,5 +115,7 @@ def describe(fields: Mapping[str, Field]) -> list[tuple[str, str, str, str]]:
             rng = f" [{'' if f.min is None else f'{f.min:g}'}, {'' if f.max is None else f'{f.max:g}'}]"
         if f.choices:
             rng = f" one of {', '.join(map(str, f.choices))}"
+        if isinstance(f.default, Derived):
+            default = f.default.doc
         rows.append((key, f.kind.__name__ + rng, default, f.doc))
     return rows

@@ -8,7 +8,6 @@ or a list of run directories / ``metrics.json`` files.  Numbers come from each r
 from __future__ import annotations
 
 import json
-import math
 import os
 import tomllib
 from dataclasses import dataclass
@@ -160,7 +159,7 @@ def matrix_figure(ctx: dict):
 
 def build(source, out_dir: Path, pdf: bool = True, title: str | None = None):
     """Write ``campaign_report.html`` (+ ``.pdf``) into ``out_dir``; returns the paths."""
-    from reports.build import _utc_now, css, environment, write_outputs
+    from reports.render import css, environment, utc_now, write_outputs
 
     runs = load_runs(source)
     out_dir = Path(out_dir)
@@ -171,5 +170,5 @@ def build(source, out_dir: Path, pdf: bool = True, title: str | None = None):
     figures = [fig] if fig is not None else []
     html = environment().get_template("campaign.html.j2").render(
         css=css(), title=title or f"Campaign report ({len(runs)} runs)", ctx=ctx, figures=figures,
-        fignum={f.key: i + 1 for i, f in enumerate(figures)}, built_utc=_utc_now(), n_runs=len(runs))
+        fignum={f.key: i + 1 for i, f in enumerate(figures)}, built_utc=utc_now(), n_runs=len(runs))
     return write_outputs(html, figures, out_dir, pdf=pdf, stem="campaign_report")

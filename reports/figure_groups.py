@@ -1,12 +1,8 @@
 """The run report's figures, in groups that are pure functions of the run's data.
 
-Each group names the pipeline stages whose files it reads (``NEEDS``), so that the report worker
-(:mod:`reports.worker`) can render it as soon as those stages have finished, while the pipeline
-goes on; :func:`reports.build.render_run` renders any group it was not handed.  The sections
-(:mod:`reports.sections`) lay the figures out; they never make them.
-
-A group reads only files that no later stage rewrites and the metrics of its own stages, so a
-group rendered early is byte-for-byte the group rendered at the end (tested).
+Each group reads the run directory's data (:class:`reports.rundata.RunData`) only;
+:func:`reports.build.render_run` renders them, and the sections (:mod:`reports.sections`) lay
+the figures out; they never make them.
 """
 from __future__ import annotations
 
@@ -15,9 +11,8 @@ from typing import Callable
 import numpy as np
 
 from reports.fmt import first, fmt, get
+from reports.keys import DRIFT_KEYS, mc_bounds
 
-#: metrics keys of the radial drift rate printed on the horizontal-error figure (newest first)
-DRIFT_KEYS = ("covariance.drift_rate_nmi_h", "covariance.radial_drift_rate_nmi_h")
 
 
 def flight(run) -> list:
@@ -35,7 +30,7 @@ def errors(run) -> list:
     from reports import plots_errors as pe
 
     figs = [pe.state_sigmas(cov, mc, run.traj)]
-    if cov is not None and ("horiz_sigma_m" in cov or "cep_m" in cov):
+    if cov is not None and ("sigma_h_m" in cov or "cep_m" in cov):
         _, v = first(run.metrics, *DRIFT_KEYS)
         drift = f"radial drift rate {fmt(v)} nmi/h" if v is not None else None
         figs.append(pe.horizontal_vertical(cov, drift))
@@ -45,11 +40,11 @@ def errors(run) -> list:
 def budget(run) -> list:
     from reports import plots_errors as pe
 
-    cov, b = run.cov, run.metrics.get("budget")
-    if cov is not None and "budget_names" in cov and "budget_horiz_sigma_m" in cov:
-        names = [str(s) for s in cov["budget_names"].tolist()]
-        vals = np.asarray(cov["budget_horiz_sigma_m"], float)
-        return [pe.budget_chart(names, vals[:, -1], "m", (cov["t_s"], vals))]
+    bz, b = run.budget, run.metrics.get("budget")
+    if bz is not None and "sigma_h_m" in bz:
+        names = [str(s) for s in bz["sources"].tolist()]
+        vals = np.asarray(bz["sigma_h_m"], float)
+        return [pe.budget_chart(names, vals[:, -1], "m", (bz["t_s"], vals))]
     if isinstance(b, dict) and isinstance(get(b, "metrics.sigma_h_m.contributions"), dict):
         c = get(b, "metrics.sigma_h_m.contributions")
         names = list(c)
@@ -62,19 +57,12 @@ def checks(run) -> list:
     if mc is None or "cov_sigma" not in mc or not np.isfinite(mc["cov_sigma"]).any():
         return []
     from reports import plots_errors as pe
-    from reports.sections import mc_bounds
 
     return [pe.mc_consistency(mc, mc_bounds(run.metrics))]
 
 
 #: group -> function of a RunData returning its figures (report order)
 GROUPS: dict[str, Callable] = {"flight": flight, "errors": errors, "budget": budget, "checks": checks}
-#: group -> the pipeline stages (``pipeline.runner.STAGES``) whose outputs it reads
-NEEDS: dict[str, frozenset] = {"flight": frozenset({"truth"}),
-                               "errors": frozenset({"truth", "covariance", "montecarlo"}),
-                               "budget": frozenset({"covariance", "budget"}),
-                               "checks": frozenset({"montecarlo"})}
-
 
 def render(run, groups=None) -> dict[str, list]:
     """``{group: [Fig, ...]}`` of ``groups`` (default: all)."""

@@ -90,7 +90,7 @@ def structured(ledger: Ledger, tree: dict, prefix: str) -> dict:
 
     * ``stats``: every dict with a ``final`` entry → one row ``{key, final, peak, t_peak_s,
       unit}``;
-    * ``matrices``: dicts of per-item dicts sharing their keys (``sigma_ratio: {dVN: {min,
+    * ``matrices``: dicts of per-item dicts sharing their keys (``sigma_ratio: {dv_N: {min,
       max}}``) and dicts of ≥ 4 numbers (``sigma_final: {state: σ}``) → tables with one row per
       item; sibling tables with the same items are merged column-wise;
     * ``kv``: every other leaf (a list of numbers is one row).

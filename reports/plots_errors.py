@@ -44,7 +44,7 @@ def _names(arr) -> list[str]:
 
 def canonical(name: str) -> str:
     """State name without case and separators, so that the model's ``dv_N`` / ``psi_N`` and the
-    replicas' ``dVN`` / ``psiN`` match."""
+    replicas' ``dv_N`` / ``psi_N`` match."""
     return name.replace("_", "").lower()
 
 
@@ -148,7 +148,7 @@ def horizontal_vertical(cov: dict, drift_text: str | None = None) -> Fig:
     fig = new_figure(4.6, layout=None)
     fixed_margins(fig, 0.8, 0.1, 0.1, 0.5, hspace_in=0.15, rows=2)
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
-    for key, label, color in (("horiz_sigma_m", "horizontal σ (DRMS)", "k"), ("cep_m", "CEP (50 %)", "#1f77b4")):
+    for key, label, color in (("sigma_h_m", "horizontal σ (DRMS)", "k"), ("cep_m", "CEP (50 %)", "#1f77b4")):
         if key in cov:
             tt, yy = _thin(t, np.asarray(cov[key], float))
             ax1.plot(tt, yy, color=color, lw=1.2, label=label)
@@ -159,7 +159,7 @@ def horizontal_vertical(cov: dict, drift_text: str | None = None) -> Fig:
         ax1.text(0.99, 0.04, drift_text, transform=ax1.transAxes, ha="right", va="bottom", fontsize=8,
                  bbox=dict(fc="white", ec="#999999", lw=0.5))
     ax1._report_shared_x = True
-    v = np.asarray(cov.get("vert_sigma_m", np.full(len(t), np.nan)), float)
+    v = np.asarray(cov.get("sigma_v_m", np.full(len(t), np.nan)), float)
     if np.all(~np.isfinite(v)):
         ax2.text(0.5, 0.5, "no vertical channel in this model (8 states)", ha="center", va="center",
                  transform=ax2.transAxes, fontsize=9, color="#666666")

@@ -22,6 +22,7 @@ PIECES = (
     ("truth.npz", "truth", "flight plots and the maneuver table"),
     ("covariance.npz", "covariance", "covariance σ histories, horizontal σ / CEP and vertical channel plots"),
     ("montecarlo.npz", "montecarlo", "Monte Carlo sample σ and sample runs"),
+    ("budget.npz", "budget", "error budget σ histories"),
 )
 METRIC_SECTIONS = (
     ("covariance", "covariance summary (final/peak σ, CEP, drift rate)"),
@@ -59,6 +60,7 @@ class RunData:
     traj: object | None
     cov: dict | None
     mc: dict | None
+    budget: dict | None = None
     absent: tuple[Absent, ...] = field(default_factory=tuple)
 
     @property
@@ -103,11 +105,9 @@ def _read_metrics(mpath: Path, absent: list) -> tuple[dict, str]:
     return {}, ""
 
 
-def load_run(run_dir: str | Path, manifest: dict | None = None, metrics: dict | None = None) -> RunData:
+def load_run(run_dir: str | Path, manifest: dict | None = None) -> RunData:
     """Read ``run_dir``.  ``manifest``: the run's manifest when the runner builds the report
-    before writing ``run.json``; otherwise ``run.json`` must exist (UserError if not a run).
-    ``metrics``: the metrics so far, instead of ``metrics.json`` (the report worker renders
-    figures while the run is still going, before metrics.json exists)."""
+    before writing ``run.json``; otherwise ``run.json`` must exist (UserError if not a run)."""
     path = Path(run_dir)
     if manifest is None:
         manifest = read_manifest(path)
@@ -117,10 +117,7 @@ def load_run(run_dir: str | Path, manifest: dict | None = None, metrics: dict | 
         raise UserError(f"run.json says kind={manifest.get('kind')!r}, expected 'run'", str(path / "run.json"))
     absent: list[Absent] = []
 
-    if metrics is not None:
-        metrics, msha = dict(metrics), ""
-    else:
-        metrics, msha = _read_metrics(path / "metrics.json", absent)
+    metrics, msha = _read_metrics(path / "metrics.json", absent)
 
     text, scn, scn_raw = "", None, {}
     try:
@@ -137,7 +134,7 @@ def load_run(run_dir: str | Path, manifest: dict | None = None, metrics: dict | 
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         absent.append(Absent("scenario.toml", f"unreadable ({exc})", "initial conditions and commanded maneuvers"))
 
-    traj = cov = mc = None
+    traj = cov = mc = budget = None
     for fname, stage, loses in PIECES:
         f = path / fname
         if not f.is_file():
@@ -151,6 +148,10 @@ def load_run(run_dir: str | Path, manifest: dict | None = None, metrics: dict | 
             elif fname == "covariance.npz":
                 cov = _load_npz(f)
                 _check_arrays(cov, ("t_s", "state_names", "sigma"), fname)
+            elif fname == "budget.npz":
+                budget = _load_npz(f)
+                if "sources" not in budget or "t_s" not in budget:
+                    raise ValueError("missing arrays sources, t_s")
             else:
                 mc = _load_npz(f)
                 _check_arrays(mc, ("t_s", "state_names", "std"), fname)
@@ -160,10 +161,12 @@ def load_run(run_dir: str | Path, manifest: dict | None = None, metrics: dict | 
                 cov = None
             elif fname == "montecarlo.npz":
                 mc = None
+            else:
+                budget = None
 
     for key, loses in METRIC_SECTIONS:
         if metrics and key not in metrics:
             absent.append(Absent(f"metrics.json: {key}", _stage_reason(manifest, key, "not in metrics.json"), loses))
     return RunData(path=path, manifest=manifest, metrics=metrics, metrics_sha256=msha,
-                   scenario_text=text, scenario=scn, scenario_raw=scn_raw, traj=traj, cov=cov, mc=mc,
+                   scenario_text=text, scenario=scn, scenario_raw=scn_raw, traj=traj, cov=cov, mc=mc, budget=budget,
                    absent=tuple(absent))

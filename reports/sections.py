@@ -10,9 +10,9 @@ import math
 import re
 from pathlib import Path
 
-from reports import flight as flight_mod
 from reports.fmt import first, fmt, get, is_number, key_join
-from pipeline.usererror import UserError
+from pipeline.states import STATE_DOC, STATE_NAMES, STATE_UNITS
+from reports.keys import DRIFT_KEYS
 from reports.numbers import Ledger, Num, kv_rows, structured, unit_of
 
 # candidate keys (first present wins) of the headline figures
@@ -43,17 +43,6 @@ BUDGET_LABELS = {
     "sigma_h_m": "horiz. position σ", "sigma_v_m": "vert. position σ", "sigma_vel_h_mps": "horiz. velocity σ",
     "sigma_vel_d_mps": "vert. velocity σ", "sigma_tilt_level_mrad": "level tilt σ",
     "sigma_heading_mrad": "heading σ",
-}
-STATE_DOC_FALLBACK = {
-    "dv_N": ("m/s", "north velocity error, computed minus true"),
-    "dv_E": ("m/s", "east velocity error, computed minus true"),
-    "dv_D": ("m/s", "down velocity error, computed minus true"),
-    "dL": ("rad", "geodetic latitude error, computed minus true"),
-    "dlambda": ("rad", "longitude error, computed minus true"),
-    "psi_N": ("rad", "tilt about north: small rotation from the true NED frame to the platform frame"),
-    "psi_E": ("rad", "tilt about east"),
-    "psi_D": ("rad", "azimuth misalignment about down"),
-    "dh": ("m", "height error, computed minus true"),
 }
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -94,22 +83,6 @@ def headline(run, led: Ledger) -> list[dict]:
     return out
 
 
-def _imu_from_scenario(run) -> dict | None:
-    """The imu section as the runner writes it (:func:`pipeline.model.analysis.sources_metrics`),
-    from the scenario's ``[imu]`` table, when metrics.json has none."""
-    table = (run.scenario_raw or {}).get("imu")
-    if not isinstance(table, dict):
-        return None
-    try:
-        from pipeline.errors.imu_grades import parse_imu_section
-        from pipeline.model.analysis import sources_metrics
-
-        mech = (run.scenario_raw.get("analysis") or {}).get("mechanization", "")
-        return sources_metrics(parse_imu_section(table), mech)
-    except (ImportError, UserError):
-        return None
-
-
 # (group, SI unit as the runner writes it) -> (usual unit, factor SI -> usual)
 _USUAL = {
     ("gyro", "rad/s"): ("deg/h", 180 / math.pi * 3600), ("gyro", "rad/s*s^0.5"): ("deg/√h", 180 / math.pi * 60),
@@ -137,10 +110,6 @@ def scenario_section(run, led: Ledger) -> dict:
         commanded = [{"index": s.index + 1, "name": s.name, "type": s.type, "params": _commanded(s)}
                      for s in scn.segments]
     imu, imu_src = run.metrics.get("imu"), "metrics.json: imu"
-    if not isinstance(imu, dict) or not imu.get("sources"):
-        derived = _imu_from_scenario(run)
-        if derived is not None:
-            imu, imu_src = derived, "scenario.toml [imu] (expanded by pipeline.errors.imu_grades)"
     imu_rows, sources = [], []
     if isinstance(imu, dict):
         for k in ("grade", "mechanization"):
@@ -181,52 +150,28 @@ def scenario_section(run, led: Ledger) -> dict:
 
 
 def flight_section(run, led: Ledger, figs: list) -> dict:
-    """Flight figures from metrics.json["flight"] (or, for a run without them, computed here
-    from truth.npz by the runner's own :func:`pipeline.runner.flight_metrics`, and marked so);
-    maneuver table with the report's extra columns; the flight plots ``figs``
+    """Flight figures and the maneuver table from metrics.json["flight"] (written by the truth
+    stage, :func:`pipeline.flight.stage.flight_metrics`); the flight plots ``figs``
     (:func:`reports.figure_groups.flight`)."""
     mf = run.metrics.get("flight") or {}
     src = "metrics.json: flight"
-    if not mf.get("segments") and run.traj is not None and run.scenario is not None:
-        from pipeline.runner import flight_metrics
-
-        mf, src = {**flight_metrics(run.traj, run.scenario), **mf}, "truth.npz (computed by the report)"
-    orig = run.metrics.get("flight") or {}
-    summary = [{"label": label, "unit": unit,
-                "value": led.add(mf[key], f"metrics.json: flight.{key}" if key in orig
-                                 else f"truth.npz (computed by the report): {key}")}
+    summary = [{"label": label, "unit": unit, "value": led.add(mf[key], f"{src}.{key}")}
                for label, key, unit in FLIGHT_KEYS if key in mf]
-    from_truth = [key for _, key, _ in FLIGHT_KEYS if key in mf and key not in orig]
     segs = mf.get("segments") or []
-    seg_src = f"{src}.segments" if src.startswith("metrics") else "truth.npz (computed by the report): segments"
-    extras = flight_mod.segment_extras(run.traj) if run.traj is not None else []
-    same = len(extras) == len(segs) and all(a.get("name") == b["name"] for a, b in zip(segs, extras))
-    columns = [(label, key, unit) for label, key, unit in SEGMENT_COLUMNS
-               if any(key in s for s in segs) or (same and any(key in s for s in extras))]
-    rows, filled = [], set()
+    columns = [(label, key, unit) for label, key, unit in SEGMENT_COLUMNS if any(key in s for s in segs)]
+    rows = []
     for i, s in enumerate(segs):
-        cells = []
-        for _, k, _ in columns:
-            if k in s:
-                cells.append(led.add(s[k], f"{seg_src}[{i}].{k}"))
-            elif same and k in extras[i]:  # a column metrics.json lacks, from the truth
-                cells.append(led.add(extras[i][k], f"truth.npz (computed by the report): segments[{i}].{k}"))
-                filled.add(k)
-            else:
-                cells.append(None)
+        cells = [led.add(s[k], f"{src}.segments[{i}].{k}") if k in s else None for _, k, _ in columns]
         rows.append({"index": i + 1, "name": fmt(s.get("name")), "type": fmt(s.get("type")), "cells": cells})
-    return {"present": bool(summary or rows or figs), "summary": summary, "from_truth": from_truth,
-            "columns": columns, "segments": rows, "segment_source": seg_src.split(" ")[0].rstrip(":"),
-            "segment_filled": sorted(filled),
-            "figures": figs, "missing": _absent_for(run, "truth.npz")}
+    return {"present": bool(summary or rows or figs), "summary": summary, "from_truth": [],
+            "columns": columns, "segments": rows, "segment_source": "metrics.json",
+            "segment_filled": [], "figures": figs, "missing": _absent_for(run, "truth.npz")}
 
 
 def errors_section(run, led: Ledger, figs: list) -> dict:
     """Covariance tables and the error figures ``figs`` (:func:`reports.figure_groups.errors`)."""
-    from reports.figure_groups import DRIFT_KEYS
-
     cov, m = run.cov, run.metrics
-    if cov is not None and ("horiz_sigma_m" in cov or "cep_m" in cov):
+    if cov is not None and ("sigma_h_m" in cov or "cep_m" in cov):
         k, _ = first(m, *DRIFT_KEYS)
         if k:  # printed on the horizontal-error figure: traced like every other number
             led.metric(m, k)
@@ -288,28 +233,6 @@ def budget_section(run, led: Ledger, figs: list) -> dict:
     return {"present": bool(rows or extra or figs), "columns": cols, "rows": rows, "extra": extra,
             "omitted": omitted,
             "figures": figs, "missing": _absent_for(run, "metrics.json: budget")}
-
-
-def mc_bounds(m: dict):
-    """The σ-ratio bounds of the Monte Carlo check: the first ``...ratio_bounds`` / ``...bounds``
-    pair (or ``bound_lo``/``bound_hi``) anywhere under ``montecarlo``."""
-    from reports.fmt import flatten
-
-    tree = m.get("montecarlo")
-    if not isinstance(tree, dict):
-        return None
-    leaves = dict(flatten(tree))
-    for key in leaves:
-        base = key.rsplit("[", 1)[0]
-        if key.endswith("[0]") and base.split(".")[-1] in ("ratio_bounds", "bounds") and f"{base}[1]" in leaves:
-            lo, hi = leaves[key], leaves[f"{base}[1]"]
-            if is_number(lo) and is_number(hi):
-                return float(lo), float(hi)
-    lo = next((v for k, v in leaves.items() if k.split(".")[-1] in ("bound_lo", "ratio_bound_lo")), None)
-    hi = next((v for k, v in leaves.items() if k.split(".")[-1] in ("bound_hi", "ratio_bound_hi")), None)
-    if is_number(lo) and is_number(hi):
-        return float(lo), float(hi)
-    return None
 
 
 def checks_section(run, led: Ledger, figs: list) -> dict:
@@ -411,12 +334,7 @@ def model_notes(run) -> dict:
         if src is not None:
             names = [str(s) for s in src["state_names"].tolist()]
             break
-    try:
-        from pipeline.model.error_model import STATE_DOC, STATE_NAMES, STATE_UNITS
-
-        doc = {n: (u, d) for n, u, d in zip(STATE_NAMES, STATE_UNITS, STATE_DOC)}
-    except ImportError:
-        doc = STATE_DOC_FALLBACK
+    doc = {n: (u, d) for n, u, d in zip(STATE_NAMES, STATE_UNITS, STATE_DOC)}
     shown = names or list(doc)
     states = [{"name": n, "unit": doc.get(n, ("", ""))[0], "doc": doc.get(n, ("", "not documented"))[1]}
               for n in shown]

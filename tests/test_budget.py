@@ -142,8 +142,8 @@ states = 9
     assert {s["name"] for s in m["imu"]["sources"]} == set(ctx.records["budget"].parts)
     assert m["budget"]["rss_residual"] < 1e-9
     with np.load(ctx.rd.file("covariance.npz")) as z:
-        for key in ("t_s", "state_names", "sigma", "horiz_sigma_m", "vert_sigma_m", "cep_m",
+        for key in ("t_s", "state_names", "sigma", "sigma_h_m", "sigma_v_m", "cep_m",
                     "budget_names", "budget_horiz_sigma_m"):
             assert key in z.files, key
         assert z["budget_horiz_sigma_m"].shape == (len(z["budget_names"]), len(z["t_s"]))
-        assert np.allclose(np.sum(z["budget_horiz_sigma_m"] ** 2, axis=0), z["horiz_sigma_m"] ** 2, rtol=1e-9)
+        assert np.allclose(np.sum(z["budget_horiz_sigma_m"] ** 2, axis=0), z["sigma_h_m"] ** 2, rtol=1e-9)

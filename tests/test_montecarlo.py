@@ -259,5 +259,5 @@ def test_single_run_has_no_consistency_and_strict_json(grade_sources):
                              InsConfig(runs=1, seed=2, mechanization="strapdown"))
     assert res.consistency == {}
     m = orjson.loads(orjson.dumps(res.to_metrics()))
-    assert m["monte_carlo"]["strapdown"]["final_std"]["dVN"] is None
+    assert m["monte_carlo"]["strapdown"]["final_std"]["dv_N"] is None
     assert m["monte_carlo"]["strapdown"]["runs_used"] == 1

@@ -84,7 +84,7 @@ def test_pdf_text_has_key_figures_of_metrics_exactly_as_rounded(full_run, full_r
     keys += [f'budget.metrics.sigma_h_m.contributions["{s}"].final' for s in m["budget"]["sources"]]
     keys += [f"imu.sources[{i}].sigma[0]" for i in range(len(m["imu"]["sources"]))]
     keys += [f"closure.{mech}.horizontal_m_per_h" for mech in m["closure"]]
-    keys += [f"montecarlo.strapdown.consistency.sigma_ratio.{st}.max" for st in ("dVN", "dL", "psiD")]
+    keys += [f"montecarlo.strapdown.consistency.sigma_ratio.{st}.max" for st in ("dv_N", "dL", "psi_D")]
     flat = _squash(text)
     for k in keys:
         if k == "checks.0":

@@ -60,8 +60,7 @@ def execute_task(task: spec.Task, expected_code: str | None = None) -> dict:
             # left by an interrupted or failed attempt (the ledger did not record it done): start
             # clean, so no stale artifact or temporary file of that attempt survives in this run
             shutil.rmtree(run_dir)
-        # every core already runs a campaign run: the report is built in the run's own process
-        run_scenario(task.scenario, run_dir, quiet=True, report_process=False,
+        run_scenario(task.scenario, run_dir, quiet=True,
                      argv=["inspipe", "campaign", f"run {task.name}"])
         manifest = read_manifest(run_dir)
         metrics = json.loads((run_dir / "metrics.json").read_text(encoding="utf-8"))

@@ -45,7 +45,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pipeline import __version__, scenario
+from pipeline import __version__, config, scenario
 from pipeline.schema import Field, check_table, unknown_key_error
 from pipeline.usererror import UserError
 
@@ -294,13 +294,6 @@ def run_id(scn: scenario.Scenario, params: dict, code: str) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-def ensure_section_validators() -> None:
-    """Import the stage modules that register :data:`pipeline.scenario.SECTION_VALIDATORS`, so
-    that a campaign validates ``imu.*`` / ``ins.*`` / ``outputs.*`` overrides exactly as a run
-    would."""
-    scenario.load_section_owners()
-
-
 def campaign_defaults(scn: scenario.Scenario) -> dict:
     """Overrides a campaign adds unless the scenario or the campaign file sets them itself.
 
@@ -308,11 +301,7 @@ def campaign_defaults(scn: scenario.Scenario) -> dict:
     its worker processes; left at its default (a thread per core) every run would also start a
     thread per core and the runs would oversubscribe the cores.  The thread count does not change
     the results (each replica has its own seeded generator), only who computes them."""
-    try:
-        from pipeline.ins.config import INS_FIELDS
-    except ImportError:
-        return {}
-    if "workers" in INS_FIELDS and "workers" not in scn.section("ins"):
+    if "workers" not in scn.section("ins"):
         return {"ins.workers": 1}
     return {}
 
@@ -323,7 +312,6 @@ def plan(camp: Campaign, out_dir: str | os.PathLike, code: str | None = None) ->
     Raises :class:`UserError` (naming the campaign file, the scenario and the key) for the first
     override that is unknown or out of range — before anything is run or written."""
     code = code or code_version()
-    ensure_section_validators()
     root = Path(out_dir).resolve() / "runs"
     axes = camp.axes()
     keys = [name for name, _ in axes]
@@ -338,7 +326,7 @@ def plan(camp: Campaign, out_dir: str | os.PathLike, code: str | None = None) ->
                 params.update(sets)
             where = f"{camp.path}: run {scn.name} {json.dumps(point, default=str)}"
             resolved = scenario.apply_overrides(scn, {**campaign_defaults(scn), **params}, where=where)
-            scenario.validate_sections(resolved)
+            config.resolve(resolved)
             rid = run_id(resolved, params, code)
             if rid in seen:
                 raise UserError(f"two runs resolve to the same scenario and parameters ({seen[rid]})", where)

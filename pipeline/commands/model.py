@@ -18,7 +18,8 @@ import numpy as np
 
 from pipeline import earth
 from pipeline.model.earth_cs import EARTH_MODELS
-from pipeline.model.error_model import (MECHANIZATIONS, STATE_DOC, STATE_UNITS, Kinematics,
+from pipeline.states import STATE_DOC, STATE_UNITS
+from pipeline.model.error_model import (MECHANIZATIONS, Kinematics,
                                         ModelConfig, linearize)
 from pipeline.usererror import UserError
 

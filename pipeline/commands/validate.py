@@ -9,12 +9,12 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from pipeline import scenario
+    from pipeline import config
     from pipeline.scenario_files import resolve_scenario
 
     for arg in args.scenario:
         scn = resolve_scenario(arg)
-        scenario.validate_sections(scn)
+        config.resolve(scn)
         print(f"{scn.path}: ok ({scn.aircraft}, {len(scn.segments)} segments)")
     return 0
 

@@ -24,8 +24,8 @@ error sources.  Everything is converted to SI here, at the edge::
     noise_m_rhz = 0.5
 
 Each quantity may be given in one unit only; two spellings of the same quantity is an
-"inconsistent units" error.  :func:`parse_imu_section` is registered as the ``imu`` validator of
-:data:`pipeline.scenario.SECTION_VALIDATORS` and returns an :class:`ErrorSources`.
+"inconsistent units" error.  :func:`parse_imu_section` (called once per run by
+:func:`pipeline.config.resolve`) returns an :class:`ErrorSources`.
 """
 from __future__ import annotations
 
@@ -35,7 +35,6 @@ import math
 import tomllib
 from pathlib import Path
 
-from pipeline import scenario
 from pipeline.earth import G0_MPS2
 from pipeline.errors.sources import (BaroErrors, ErrorSources, GaussMarkov, GravityDisturbance,
                                      ImuErrors, InitialErrors, RandomConstant, RandomWalk,
@@ -217,8 +216,6 @@ def parse_imu_section(table: dict, where: str = "imu") -> ErrorSources:
         baro = BaroErrors(bias=bias, noise=WhiteNoise((noise[0], 0.0, 0.0)) if noise[0] > 0 else None)
     return ErrorSources(imu=imu, initial=initial, gravity=gravity, baro=baro)
 
-
-scenario.SECTION_VALIDATORS["imu"] = parse_imu_section
 
 
 _DOCS = {

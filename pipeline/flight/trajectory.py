@@ -95,13 +95,17 @@ class Trajectory:
         return Trajectory(**kw, segment_names=self.segment_names, meta=dict(self.meta))
 
     # ---------------------------------------------------------------- persistence
+    def npz_arrays(self) -> dict:
+        """The arrays of the ``.npz`` form (what :meth:`save` writes and :func:`load` reads)."""
+        return {**{k: getattr(self, k) for k in _ARRAYS},
+                "segment_names": np.array(self.segment_names, dtype=str),
+                "meta_json": np.array(json.dumps(self.meta, sort_keys=True))}
+
     def save(self, path: str | os.PathLike) -> Path:
         """Write ``.npz`` atomically (temporary file in the same directory, then rename)."""
         path = Path(path)
         with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-            np.savez(fh, **{k: getattr(self, k) for k in _ARRAYS},
-                     segment_names=np.array(self.segment_names, dtype=str),
-                     meta_json=np.array(json.dumps(self.meta, sort_keys=True)))
+            np.savez(fh, **self.npz_arrays())
         return path
 
     def to_csv(self, path: str | os.PathLike) -> Path:

@@ -6,12 +6,12 @@ Entry points
   truth (horizontal / vertical, max over the flight and per hour of flight).
 * :func:`monte_carlo` — ``runs`` realizations of the error sources on one mechanization:
   sample mean and σ of every error state over time (:data:`~pipeline.ins.replica.STATES`:
-  ``dVN dVE dVD`` m/s, ``dL dlambda`` rad, ``psiN psiE psiD`` rad, ``dh`` m; computed minus
+  ``dv_N dv_E dv_D`` m/s, ``dL dlambda`` rad, ``psi_N psi_E psi_D`` rad, ``dh`` m; computed minus
   true, the linear model's definitions).
 * :func:`consistency` — sample σ against the covariance σ at checkpoints: the ratio must lie in
   the chi-square interval implied by the run count, the sample mean within the normal interval
   of ``σ/√N``; both at a family-wise confidence (Bonferroni over checkpoints × states).
-* :func:`analyze` — all of it for the scenario's ``[ins]`` section; ``.to_metrics()``.
+* the ``montecarlo`` stage (:mod:`pipeline.ins.stage`) runs all of it for the run's ``[ins]``.
 * :func:`linear_mean` — deterministic propagation of the linear model (the other stage's
   step model, augmentation and exact discretization) for given error values: the
   linear-vs-nonlinear comparison.
@@ -34,10 +34,10 @@ from pipeline.ins import imu as im
 from pipeline.ins import realize as rz
 from pipeline.ins import replica
 from pipeline.ins.config import InsConfig
+from pipeline.states import STATE_NAMES
 from pipeline.usererror import UserError
 
-STATES = replica.STATES
-STATE_UNITS = replica.STATE_UNITS
+STATES = STATE_NAMES
 
 
 def _out_every(imu: im.ImuIncrements, interval_s: float) -> int:
@@ -346,72 +346,5 @@ def linear_vs_nonlinear(imu: im.ImuIncrements, mechanization: str, config: InsCo
     return out
 
 
-# ----------------------------------------------------------------------------- everything
-def _num(x) -> float | None:
-    """A JSON-safe number: NaN / inf become ``None`` (strict JSON has no NaN)."""
-    x = float(x)
-    return x if np.isfinite(x) else None
-
-
-
-@dataclass(frozen=True, eq=False)
-class InsAnalysis:
-    """Closure, Monte Carlo and consistency of every configured mechanization."""
-
-    config: InsConfig
-    closure: dict
-    monte_carlo: dict
-    consistency: dict
-    covariance_sigma: dict
-
-    def to_metrics(self) -> dict:
-        """JSON-able figures for ``metrics.json`` (keys documented in :func:`analyze` and in
-        ``pipeline/ins/README.md``)."""
-        out = {"config": {k: getattr(self.config, k) for k in
-                          ("mechanization", "imu_rate_hz", "vertical", "baro_tau_s", "baro_order",
-                           "runs", "seed", "output_interval_s", "on_divergence", "confidence")},
-               "states": list(STATES), "state_units": list(STATE_UNITS),
-               "closure": {m: c.to_metrics() for m, c in self.closure.items()},
-               "monte_carlo": {}}
-        for mech, mc in self.monte_carlo.items():
-            d = {"runs": mc.runs, "runs_used": mc.used, "diverged": list(mc.diverged),
-                 "imu_rate_hz": mc.imu_rate_hz, "run_steps": mc.run_steps,
-                 "elapsed_s": mc.elapsed_s,
-                 "run_steps_per_s": mc.run_steps / mc.elapsed_s if mc.elapsed_s > 0 else None,
-                 "final_mean": dict(zip(STATES, map(_num, mc.mean[-1]))),
-                 "final_std": dict(zip(STATES, map(_num, mc.std[-1])))}  # None with one run
-            if mech in self.consistency:
-                d["consistency"] = self.consistency[mech].to_metrics()
-            out["monte_carlo"][mech] = d
-        return out
-
-
-def analyze(traj: Trajectory, sources: ErrorSources, config: InsConfig = InsConfig(),
-            covariance: bool = True) -> InsAnalysis:
-    """Closure + Monte Carlo (+ covariance consistency, with the linear model matching the
-    replica's vertical channel: external → 8 states, free → 9, baro → 9 with the same loop) for
-    each mechanization of ``config``.
-
-    Metrics (:meth:`InsAnalysis.to_metrics`): ``closure.<mech>``: ``horizontal_max_m``,
-    ``vertical_max_m``, ``*_m_per_h`` (max error over the flight divided by its duration in
-    hours); ``monte_carlo.<mech>``: ``runs``, ``runs_used``, ``diverged`` (run, seed, time),
-    final sample mean / σ per state, throughput; ``consistency``: ``sigma_ratio.<state>.min/max``
-    (sample σ / covariance σ over the checkpoints), chi-square ``ratio_bounds`` and
-    ``mean_z_max`` at the stated family-wise confidence, ``passed``.
-    """
-    imu = _synth(traj, config)
-    clos, mcs, cons, covs = {}, {}, {}, {}
-    for mech in config.mechanizations:
-        clos[mech] = closure(imu, mech, config.vertical, output_interval_s=config.output_interval_s)
-        mc = monte_carlo(imu, sources, config, mech)
-        mcs[mech] = mc
-        if covariance and mc.used >= 2:  # a sample σ needs two runs
-            from pipeline.model import covariance as cv
-            res = cv.run(imu.truth, _used_sources(sources, config), config.model_config(mech))
-            covs[mech] = (res.t_s, res.sigma)
-            cons[mech] = consistency(mc, res.t_s, res.sigma, config.confidence)
-    return InsAnalysis(config, clos, mcs, cons, covs)
-
-
-__all__ = ["closure", "monte_carlo", "consistency", "linear_mean", "analyze", "Closure",
-           "MonteCarloResult", "Consistency", "InsAnalysis"]
+__all__ = ["closure", "monte_carlo", "consistency", "linear_mean", "linear_vs_nonlinear", "Closure",
+           "MonteCarloResult", "Consistency"]

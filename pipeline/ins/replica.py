@@ -8,7 +8,6 @@ Error states, "computed minus true", in the order of the linear model (:data:`ST
 """
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -19,9 +18,10 @@ from pipeline.ins import strapdown as sd
 from pipeline.ins.imu import E_END, E_GGM, NP, NQ, ImuIncrements
 from pipeline.ins.jitmath import earth_rotation_dcm, rotvec_to_dcm
 from pipeline import earth
+from pipeline.concurrency import thread_map
+from pipeline.states import STATE_NAMES
 
-STATES = ("dVN", "dVE", "dVD", "dL", "dlambda", "psiN", "psiE", "psiD", "dh")
-STATE_UNITS = ("m/s", "m/s", "m/s", "rad", "rad", "rad", "rad", "rad", "m")
+STATES = STATE_NAMES
 MECHANIZATIONS = ("strapdown", "platform")
 R0_M = 6371008.8  # mean Earth radius used only to place the baro-loop poles
 
@@ -119,7 +119,7 @@ def _exp_skew(p):
 
 
 def run(imu: ImuIncrements, mechanization: str, inputs: ErrorInputs | None = None,
-        vertical: str = "free", baro_tau_s: float = 100.0, baro_order: int = 2,
+        vertical: str = "free", baro_tau_s: float | None = None, baro_order: int = 2,
         out_every: int = 1, workers: int = 1) -> ReplicaOutput:
     """Run ``inputs.runs`` replicas of ``mechanization`` over the whole flight of ``imu``.
 
@@ -137,7 +137,9 @@ def run(imu: ImuIncrements, mechanization: str, inputs: ErrorInputs | None = Non
     dt = imu.dt_s
     Cie = earth_rotation_dcm(dt)
     vmode = ns.VMODES[vertical]
-    k1, k2, k3 = baro_gains(baro_tau_s, baro_order)
+    if vertical == "baro" and baro_tau_s is None:
+        raise ValueError("vertical = 'baro' needs baro_tau_s")
+    k1, k2, k3 = baro_gains(baro_tau_s, baro_order) if vertical == "baro" else (0.0, 0.0, 0.0)
     gD = np.ascontiguousarray(earth.gravity_n(tr.lat_rad[:-1], tr.lon_rad[:-1], tr.alt_m[:-1])[:, 2])
     R = inputs.runs
     NS = sd.NS if mechanization == "strapdown" else pf.NS
@@ -174,12 +176,7 @@ def run(imu: ImuIncrements, mechanization: str, inputs: ErrorInputs | None = Non
             diverged[r] = pf.run_one(0, M, dt, Cie, incr[0], ref, h_ref, vmode, k1, k2, k3,
                                      S[r], P[r], Q, rng, active, dg_phi, dg_q, gD, out_every, OUT[r])
 
-    if workers > 1 and R > 1:
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            list(pool.map(one, range(R)))
-    else:
-        for r in range(R):
-            one(r)
+    thread_map(one, range(R), workers)
     alive = diverged < 0
     t_out = imu.t_s[::out_every][:K]
     err = error_states(OUT, tr, out_every)

@@ -19,10 +19,10 @@ import numpy as np
 
 from pipeline import earth
 from pipeline.io.bundle import ImuSamples, TimeSeries
+from pipeline.states import ERROR_KEYS
 
 #: Error-state keys (unit in the name) for the replica's 9 states, in their order.
-REPLICA_ERROR_KEYS = ("dVN_mps", "dVE_mps", "dVD_mps", "dL_rad", "dlambda_rad", "psiN_rad",
-                      "psiE_rad", "psiD_rad", "dh_m")
+REPLICA_ERROR_KEYS = ERROR_KEYS
 
 
 def rotation_exp(psi) -> np.ndarray:

@@ -1,8 +1,7 @@
 """Export options of a scenario's ``[outputs]`` section.
 
-The ``[outputs]`` table is shared by several stages, so this module does not register a
-validator itself: the ``[outputs]`` validator merges :data:`EXPORT_FIELDS` into its fields and
-calls :func:`export_config` on the checked values::
+The ``[outputs]`` table (:mod:`pipeline.outputs`) merges :data:`EXPORT_FIELDS` into its
+fields and calls :func:`export_config` on the checked values::
 
     [outputs]
     tlog = true              # write flight.tlog (MAVLink 2)
@@ -27,14 +26,14 @@ EXPORT_FIELDS = {
 class ExportConfig:
     """Which exports a run writes, at what rate (``rate_hz`` ``None`` = every sample)."""
 
-    tlog: bool = True
-    mcap: bool = True
-    rate_hz: float | None = 10.0
+    tlog: bool
+    mcap: bool
+    rate_hz: float | None
 
 
 def export_config(values: dict) -> ExportConfig:
-    """From checked ``[outputs]`` values (missing keys take the defaults)."""
-    d = {k: values.get(k, f.default) for k, f in EXPORT_FIELDS.items()}
+    """From checked ``[outputs]`` values."""
+    d = values
     return ExportConfig(bool(d["tlog"]), bool(d["mcap"]), float(d["export_rate_hz"]) or None)
 
 

@@ -69,25 +69,37 @@ def bundle_from_run_dir(run_dir: str | os.PathLike) -> ExportBundle:
             raise UserError(f"run.json is not JSON ({exc})", str(rd / "run.json")) from None
         metadata = {k: manifest[k] for k in ("versions", "flight_hash", "scenario", "aircraft",
                                              "seeds", "seed", "version") if k in manifest}
+    files = {p.name: _npz(p, _SOL_FIELDS) for p in sorted(rd.glob("ins_*.npz"))}
+    for name, required in (("errors.npz", ("t_s",)), ("sigma.npz", ("t_s",)),
+                           ("imu.npz", ("t_s", "omega_ib_b", "f_ib_b"))):
+        if (rd / name).exists():
+            files[name] = _npz(rd / name, required)
+    return bundle_from_files(truth, files, scenario, metadata, where=str(rd))
+
+
+def bundle_from_files(truth, files: dict, scenario: str = "", metadata: dict | None = None,
+                      where: str = "exports") -> ExportBundle:
+    """An :class:`ExportBundle` from the run directory's arrays (``files``: file name → arrays,
+    the module table's ``ins_NAME.npz``, ``errors.npz``, ``sigma.npz``, ``imu.npz``), whether
+    read back from disk (:func:`bundle_from_run_dir`) or handed over by the stages."""
     solutions = {}
-    for p in sorted(rd.glob("ins_*.npz")):
-        d = _npz(p, _SOL_FIELDS)
-        solutions[p.stem[len("ins_"):]] = SimpleNamespace(**{k: d[k] for k in _SOL_FIELDS})
+    for fname in sorted(f for f in files if f.startswith("ins_") and f.endswith(".npz")):
+        d = files[fname]
+        solutions[fname[len("ins_"):-len(".npz")]] = SimpleNamespace(**{k: d[k] for k in _SOL_FIELDS})
     series = {}
     for name in ("errors", "sigma"):
-        p = rd / f"{name}.npz"
-        if p.exists():
-            d = _npz(p, ("t_s",))
+        if f"{name}.npz" in files:
+            d = dict(files[f"{name}.npz"])
             series[name] = TimeSeries(d.pop("t_s"), d)
     imu = None
-    if (rd / "imu.npz").exists():
-        d = _npz(rd / "imu.npz", ("t_s", "omega_ib_b", "f_ib_b"))
+    if "imu.npz" in files:
+        d = files["imu.npz"]
         imu = ImuSamples(d["t_s"], d["omega_ib_b"], d["f_ib_b"])
     try:
         return ExportBundle(truth, solutions, series.get("errors"), series.get("sigma"), imu,
-                            scenario, metadata)
+                            scenario, dict(metadata or {}))
     except ValueError as exc:
-        raise UserError(str(exc), str(rd)) from None
+        raise UserError(str(exc), where) from None
 
 
 def write_exports(bundle: ExportBundle, out_dir: str | os.PathLike, tlog: bool = True,

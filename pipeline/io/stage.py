@@ -1,37 +1,53 @@
-"""Runner stage: MAVLink tlog and MCAP exports of the run (``[outputs]`` tlog / mcap / rate).
+"""Stage ``exports``: MAVLink tlog and MCAP of the run (``[outputs]`` tlog / mcap / rate).
 
-The bundle is read back from the run directory's files (:func:`bundle_from_run_dir`), exactly
-as ``inspipe export RUN_DIR`` does later, so both paths write the same files.
+``run(cfg, {"truth", "covariance"?, "montecarlo"?}, out) -> ExportsRecord``.  The bundle is built
+from the same arrays the run directory holds (:func:`~pipeline.io.export.bundle_from_files`), as
+``inspipe export RUN_DIR`` builds it from the files, so both write the same exports.  Writes
+``flight.tlog``, ``flight.mcap``, ``foxglove_layout.json``; owns ``sigma.npz`` (the covariance σ
+the exports carry) and ``metrics.json["exports"]``.
 """
 from __future__ import annotations
 
-import dataclasses
 import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from pipeline.spine import Record
 
 
-def stage_exports(ctx) -> None:
+@dataclass(frozen=True, eq=False)
+class ExportsRecord(Record):
+    figures: dict
+    sigma: dict | None
+    written: tuple[str, ...] = ()
+
+    def metrics(self) -> dict:
+        return {"exports": self.figures}
+
+    def arrays(self) -> dict:
+        return {"sigma.npz": self.sigma} if self.sigma is not None else {}
+
+
+def run(cfg, inputs, out: Path, progress=None) -> ExportsRecord:
     from pipeline.io.adapters import sigma_from_covariance
-    from pipeline.io.export import LAYOUT_NAME, MCAP_NAME, TLOG_NAME, bundle_from_run_dir, write_exports
+    from pipeline.io.export import LAYOUT_NAME, MCAP_NAME, TLOG_NAME, bundle_from_files, write_exports
+    from pipeline.provenance import versions
 
-    cfg = ctx.records["sections"]["outputs"].exports
-    if not (cfg.tlog or cfg.mcap):
-        ctx.stages["exports"] = "skipped: [outputs] tlog = false and mcap = false"
-        return
-    cov = ctx.records.get("covariance")
-    if cov is not None:
-        sig = sigma_from_covariance(cov)
-        ctx.write_npz("sigma.npz", t_s=sig.t_s, **sig.values)
-    bundle = bundle_from_run_dir(ctx.rd.path)
-    from pipeline.runner import versions
-
-    bundle = dataclasses.replace(bundle, metadata={**bundle.metadata, "versions": versions(), "seeds": ctx.seeds,
-                                                   "scenario": ctx.scn.name, "flight_hash": ctx.scn.flight_hash()})
-    m = write_exports(bundle, ctx.rd.path, tlog=cfg.tlog, mcap=cfg.mcap, rate_hz=cfg.rate_hz)
+    e = cfg.outputs.exports
+    files = dict(inputs["montecarlo"].arrays()) if "montecarlo" in inputs else {}
+    sigma = None
+    if "covariance" in inputs:
+        sig = sigma_from_covariance(inputs["covariance"].result)
+        sigma = files["sigma.npz"] = {"t_s": sig.t_s, **sig.values}
+    seeds = inputs["montecarlo"].seeds() if "montecarlo" in inputs else {}
+    scn = cfg.scenario
+    metadata = {"versions": versions(), "seeds": seeds, "scenario": scn.name, "aircraft": scn.aircraft,
+                "flight_hash": scn.flight_hash()}
+    bundle = bundle_from_files(inputs["truth"].traj, files, scn.source_text, metadata)
+    m = write_exports(bundle, out, tlog=e.tlog, mcap=e.mcap, rate_hz=e.rate_hz)
     m.pop("layout", None)
     for v in m.values():  # file names, not absolute paths: metrics do not depend on where a run lives
         if isinstance(v, dict) and "path" in v:
             v["path"] = os.path.basename(v["path"])
-    ctx.metrics["exports"] = m
-    for name, on in ((TLOG_NAME, cfg.tlog), (MCAP_NAME, cfg.mcap), (LAYOUT_NAME, cfg.mcap)):
-        if on:
-            ctx._add(name)
+    written = tuple(n for n, on in ((TLOG_NAME, e.tlog), (MCAP_NAME, e.mcap), (LAYOUT_NAME, e.mcap)) if on)
+    return ExportsRecord(m, sigma, written)

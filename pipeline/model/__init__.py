@@ -6,7 +6,7 @@
   model is the Jacobian of (complex-step checked in the tests).
 * :mod:`~pipeline.model.covariance` — step model, augmentation, exact discretization, propagation.
 * :mod:`~pipeline.model.budget` — per-source error budget.
-* :mod:`~pipeline.model.analysis` — ``analyze()`` and the runner stages.
+* :mod:`~pipeline.model.stage` — the ``covariance`` and ``budget`` stages (:mod:`pipeline.spine`).
 * :mod:`~pipeline.model.config` — the scenario ``[analysis]`` section.
 
 Derivation, conventions and errata against the paper: ``docs/error_model.md``.

@@ -11,15 +11,15 @@
     max_angle_rad = 0.1        # strapdown: steps shrink so the body turns < this within a step
     budget = true              # also propagate every error source on its own
 
-:func:`parse_analysis_section` is registered in :data:`pipeline.scenario.SECTION_VALIDATORS`.
+:data:`ANALYSIS_FIELDS` is the one declaration of these keys (type, default, range, doc);
+:func:`parse_analysis_section` is called by :func:`pipeline.config.resolve`.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from pipeline import scenario
-from pipeline.model.error_model import MECHANIZATIONS, ModelConfig
 from pipeline.model.earth_cs import EARTH_MODELS
+from pipeline.model.error_model import MECHANIZATIONS, ModelConfig
 from pipeline.schema import Field, check_table
 from pipeline.usererror import UserError
 
@@ -36,12 +36,13 @@ ANALYSIS_FIELDS = {
 
 @dataclass(frozen=True)
 class AnalysisConfig:
-    """Parsed ``[analysis]``: the model and the propagation settings."""
+    """Parsed ``[analysis]``: the model and the propagation settings (no defaults here: they are
+    declared once, in :data:`ANALYSIS_FIELDS`)."""
 
-    model: ModelConfig = ModelConfig(9, "strapdown")
-    step_s: float = 1.0
-    max_angle_rad: float = 0.1
-    budget: bool = True
+    model: ModelConfig
+    step_s: float
+    max_angle_rad: float
+    budget: bool
 
 
 def parse_analysis_section(table: dict, where: str = "analysis") -> AnalysisConfig:
@@ -50,6 +51,3 @@ def parse_analysis_section(table: dict, where: str = "analysis") -> AnalysisConf
         raise UserError("a baro-damped vertical loop needs states = 9", f"{where}.baro_tau_s")
     model = ModelConfig(d["states"], d["mechanization"], d["earth_model"], d["baro_tau_s"])
     return AnalysisConfig(model, d["step_s"], d["max_angle_rad"], d["budget"])
-
-
-scenario.SECTION_VALIDATORS["analysis"] = parse_analysis_section

@@ -608,7 +608,7 @@ def _result(sm: StepModel, aug: Augmented, Pn, var, step_s) -> CovarianceResult:
     pos[:, 1] = np.sqrt(np.maximum(P_NE[:, 1, 1], 0))
     if n == 9:
         pos[:, 2] = sig[:, 8]
-    from pipeline.model.error_model import STATE_UNITS
+    from pipeline.states import STATE_UNITS
     return CovarianceResult(
         t_s=sm.t_s, state_names=sm.config.state_names, units=STATE_UNITS[:n], sigma=sig,
         aug_labels=aug.labels[n:], sigma_aug=np.sqrt(np.maximum(var[:, n:], 0.0)), P_nav=Pn,

@@ -43,21 +43,9 @@ import numpy as np
 
 from pipeline import earth
 from pipeline.model import earth_cs
+from pipeline.states import STATE_NAMES
 from pipeline.usererror import UserError
 
-STATE_NAMES = ("dv_N", "dv_E", "dv_D", "dL", "dlambda", "psi_N", "psi_E", "psi_D", "dh")
-STATE_UNITS = ("m/s", "m/s", "m/s", "rad", "rad", "rad", "rad", "rad", "m")
-STATE_DOC = (
-    "north velocity error, computed minus true",
-    "east velocity error, computed minus true",
-    "down velocity error, computed minus true",
-    "geodetic latitude error, computed minus true",
-    "longitude error, computed minus true",
-    "tilt about north: small rotation from the true NED frame to the platform frame",
-    "tilt about east: small rotation from the true NED frame to the platform frame",
-    "azimuth misalignment about down: small rotation from the true NED frame to the platform frame",
-    "height error, computed minus true (9-state model only)",
-)
 MECHANIZATIONS = ("platform", "strapdown")
 STATE_COUNTS = (8, 9)
 IV, IL, ILAM, IPSI, IH = slice(0, 3), 3, 4, slice(5, 8), 8

@@ -1,0 +1,72 @@
+"""Stage ``truth``: fly the scenario with its truth source; the flight's figures.
+
+``run(cfg, inputs, out, progress) -> TruthRecord``: the trajectory (``truth.npz``), optionally
+``truth.csv``, and ``metrics.json["flight"]`` (:func:`flight_metrics`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.earth import G0_MPS2
+from pipeline.flight.trajectory import Trajectory
+from pipeline.flight.truth import make_truth
+from pipeline.spine import Record
+
+CSV_NAME = "truth.csv"
+
+
+@dataclass(frozen=True, eq=False)
+class TruthRecord(Record):
+    traj: Trajectory
+    flight: dict
+    written: tuple[str, ...] = ()
+
+    def metrics(self) -> dict:
+        return {"flight": self.flight}
+
+    def arrays(self) -> dict:
+        return {"truth.npz": self.traj.npz_arrays()}
+
+
+def run(cfg, inputs, out: Path | None = None, progress=None) -> TruthRecord:
+    scn = cfg.scenario
+    traj = make_truth(scn, progress=progress, source=cfg.truth_source)
+    written = ()
+    if cfg.outputs.csv and out is not None:
+        traj.to_csv(Path(out) / CSV_NAME)
+        written = (CSV_NAME,)
+    return TruthRecord(traj, flight_metrics(traj, {s.name: s.type for s in scn.segments},
+                                            scn.sample_rate_hz), written)
+
+
+def flight_metrics(traj: Trajectory, kinds: dict[str, str], sample_rate_hz: float) -> dict:
+    """Figures of the truth flight and of each of its segments (``kinds``: segment name → type).
+
+    Load factor ``n = −f_z / g0`` (body z specific force; 1 in level flight).  Per segment:
+    ``t_start_s``/``t_end_s`` its first and last sample, and over those samples the max bank,
+    load-factor range and mean climb rate; ``duration_s``, ``heading_change_deg`` (unwrapped yaw)
+    and ``alt_change_m`` from its first sample to the next segment's first sample (segments tile
+    the flight)."""
+    n_z = -traj.f_ib_b[:, 2] / G0_MPS2
+    bank = np.degrees(np.abs(traj.euler_rad[:, 0]))
+    yaw = np.degrees(np.unwrap(traj.euler_rad[:, 2]))
+    segs = []
+    starts = np.concatenate([[0], np.flatnonzero(np.diff(traj.segment)) + 1])
+    nxt = np.append(starts[1:], len(traj) - 1)
+    for (name, t0, t1), s, e in zip(traj.segment_spans(), starts, nxt):
+        m = (traj.t_s >= t0) & (traj.t_s <= t1)
+        dur = max(t1 - t0, 1e-9)
+        segs.append({"name": name, "type": kinds.get(name, ""), "t_start_s": t0, "t_end_s": t1,
+                     "max_bank_deg": float(bank[m].max()), "max_load_factor_g": float(n_z[m].max()),
+                     "min_load_factor_g": float(n_z[m].min()),
+                     "mean_climb_rate_mps": float((traj.alt_m[m][-1] - traj.alt_m[m][0]) / dur),
+                     "duration_s": float(traj.t_s[e] - traj.t_s[s]),
+                     "heading_change_deg": float(yaw[e] - yaw[s]),
+                     "alt_change_m": float(traj.alt_m[e] - traj.alt_m[s])})
+    return {"duration_s": traj.duration_s, "samples": len(traj), "sample_rate_hz": sample_rate_hz,
+            "max_load_factor_g": float(n_z.max()), "min_load_factor_g": float(n_z.min()),
+            "max_bank_deg": float(bank.max()), "max_v_down_mps": float(np.abs(traj.v_eb_n[:, 2]).max()),
+            "max_speed_mps": float(np.linalg.norm(traj.v_eb_n, axis=1).max()), "segments": segs}

@@ -1,0 +1,104 @@
+"""The spine of a run: what a stage is, and the stages, declared once.
+
+A stage is a function ``run(cfg, inputs, out) -> record``: ``cfg`` the run's one
+:class:`~pipeline.config.RunConfig`, ``inputs`` the records of the stages it ``needs`` (and of
+those it ``uses``, when they ran), ``out`` the run directory (only stages that write files of
+their own, such as the exports, touch it).  The record is a dataclass of arrays that also says
+what goes into the run directory (:class:`Record`): its ``metrics.json`` keys, its ``.npz``
+files, its checks.  The runner (:mod:`pipeline.runner`) walks :data:`STAGES` in order and is the
+one writer of the files the records declare; tests call the same stage functions.
+
+Adding an analysis: a module with ``run`` and its record, plus one :class:`Stage` line here.
+"""
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Mapping
+
+from pipeline.config import RunConfig
+
+
+class Record:
+    """What a stage's record tells the runner (override what applies; all default to nothing).
+
+    * :meth:`metrics` — the top-level ``metrics.json`` keys this stage owns (no two stages share one);
+    * :meth:`arrays` — ``{file name: {array name: array}}``, the ``.npz`` files it owns;
+    * :meth:`checks` — ``metrics.json["checks"]`` rows ``{name, value, bound, unit, pass}``;
+    * :meth:`performance` — machine-dependent rates (``run.json``, not ``metrics.json``);
+    * :meth:`seeds` — the seeds it drew from (``run.json``);
+    * ``written`` — files the stage wrote itself into the run directory (the exports).
+    """
+
+    written: tuple[str, ...] = ()
+
+    def metrics(self) -> dict:
+        return {}
+
+    def arrays(self) -> dict:
+        return {}
+
+    def checks(self) -> list:
+        return []
+
+    def performance(self) -> dict:
+        return {}
+
+    def seeds(self) -> dict:
+        return {}
+
+
+def _always(cfg: RunConfig) -> str | None:
+    return None
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One stage: ``name``; ``impl`` ``"module:function"`` (imported when it runs); ``needs``:
+    stages whose records it requires (skipped with them); ``uses``: stages whose records it
+    takes when present; ``skip(cfg)``: the reason this configuration turns it off, or None."""
+
+    name: str
+    impl: str
+    needs: tuple[str, ...] = ()
+    uses: tuple[str, ...] = ()
+    skip: Callable[[RunConfig], str | None] = _always
+    doc: str = ""
+
+    def function(self) -> Callable[[RunConfig, Mapping[str, Record], Path], Record]:
+        module, func = self.impl.split(":")
+        return getattr(importlib.import_module(module), func)
+
+
+def _no_budget(cfg: RunConfig) -> str | None:
+    return None if cfg.analysis.budget else "analysis.budget = false"
+
+
+def _no_exports(cfg: RunConfig) -> str | None:
+    e = cfg.outputs.exports
+    return None if (e.tlog or e.mcap) else "outputs.tlog = false and outputs.mcap = false"
+
+
+#: the stages in data-flow order
+STAGES: tuple[Stage, ...] = (
+    Stage("truth", "pipeline.flight.stage:run", doc="the truth flight (JSBSim, stationary)"),
+    Stage("covariance", "pipeline.model.stage:covariance", needs=("truth",),
+          doc="covariance analysis of the error model along the truth"),
+    Stage("budget", "pipeline.model.stage:budget", needs=("truth", "covariance"), skip=_no_budget,
+          doc="error budget: each source propagated alone"),
+    Stage("montecarlo", "pipeline.ins.stage:run", needs=("truth",), uses=("covariance",),
+          doc="nonlinear replicas: closure, Monte Carlo, consistency with the covariance"),
+    Stage("exports", "pipeline.io.stage:run", needs=("truth",), uses=("covariance", "montecarlo"),
+          skip=_no_exports, doc="MAVLink tlog and MCAP"),
+)
+
+
+def stage_names() -> tuple[str, ...]:
+    return tuple(s.name for s in STAGES)
+
+
+def run_stage(name: str, cfg: RunConfig, inputs: Mapping[str, Record], out: Path | None = None) -> Record:
+    """Run one declared stage (what the runner does, without writing): for tests and tools."""
+    stage = next(s for s in STAGES if s.name == name)
+    return stage.function()(cfg, inputs, out)
