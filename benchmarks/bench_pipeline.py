@@ -5,11 +5,9 @@ For each flight length (default 10, 30 and 60 min of the f16 maneuvering sequenc
 the same flight, the Monte Carlo run-steps/s and covariance steps/s when those stages report
 them, and the peak memory of a child process per flight length.
 
-Stages overlap (see README, "Performance"): the Monte Carlo replicas start in the background
-right after the truth flight, so ``stage_montecarlo_s`` is the time the run still waited for
-them (``montecarlo_replicas_s`` is their own wall time), and the report is rendered by a worker
-process while the stages run, so ``stage_report_s`` is the wait at the end
-(``report_worker_*_s`` are the worker's busy times).  ``total_s`` is the wall time of the job.  Output format is stable
+Stages run one after the other (README, "How one `inspipe run` uses the machine"), so each
+``stage_*_s`` is what that stage cost in wall time; ``total_s`` is the wall time of the job and
+``cpu_s`` its CPU time (all threads and child processes) against JSBSim alone's CPU time.  Output format is stable
 (``key value`` lines) so results can be compared across commits; record them in RESULTS.md.
 
     python benchmarks/bench_pipeline.py [--minutes 10 30 60] [--runs 100]
@@ -58,8 +56,6 @@ def _one(minutes: float, runs: int, queue) -> None:
     alone = jsbsim_alone(scn, steps)
     alone_cpu = time.process_time() - c0
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    # the report worker is a child process: its peak adds to the run's (an upper bound of the
-    # two together; it is measured after the worker has exited)
     child_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
     queue.put({"minutes": metrics["flight"]["duration_s"] / 60, "steps": steps, "jsbsim_alone_s": alone,
                "total_s": total, "cpu_s": cpu, "jsbsim_alone_cpu_s": alone_cpu, "timings_s": manifest.get("timings_s", {}), "peak_mb": peak_mb,
@@ -90,8 +86,7 @@ def main(argv=None) -> int:
               f"threads, over JSBSim alone's CPU {ac:.3f} s; target <= 5x)")
         for k, v in r["rates"].items():
             print(f"{k} {v:.4g}")
-        print(f"peak_rss_mb {r['peak_mb'] + r['child_mb']:.0f}  (target <= 2048; run {r['peak_mb']:.0f} "
-              f"+ report worker {r['child_mb']:.0f})")
+        print(f"peak_rss_mb {max(r['peak_mb'], r['child_mb']):.0f}  (target <= 2048)")
     return 0
 
 

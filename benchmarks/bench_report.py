@@ -3,9 +3,7 @@
 ``pipeline.runner.run_scenario`` on ``benchmarks.flights.f16_flight(30)`` (every stage the runner
 has; their times from ``run.json["timings_s"]``), then ``reports.build.build_run_report`` on that
 run directory (best of ``--repeat``, after one warm-up build that pays the imports and font cache),
-with the report's own split (figures, HTML, PDF).  While the runner has no Monte Carlo stage, the
-Monte Carlo of ``pipeline.ins.montecarlo.analyze`` (both mechanizations, ``--mc-runs`` runs,
-navigation grade) is timed on the same truth and listed with the stages.
+with the report's own split (figures, HTML, PDF) and its CPU time.
 
     python benchmarks/bench_report.py [--minutes 30] [--repeat 2] [--keep DIR]
 """
@@ -31,8 +29,6 @@ def main(argv=None) -> int:
     ap.add_argument("--minutes", type=float, default=30.0)
     ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--keep", default=None, help="keep the run directory here")
-    ap.add_argument("--mc-runs", type=int, default=200,
-                    help="Monte Carlo runs per mechanization timed on the same truth (0: skip)")
     args = ap.parse_args(argv)
     from pipeline.runner import run_scenario
     from reports.build import build_run_report
@@ -43,23 +39,14 @@ def main(argv=None) -> int:
     man = json.loads((run_dir / "run.json").read_text())
     stages = {k: v for k, v in man["timings_s"].items() if k != "report"}
     build_run_report(run_dir, pdf=False)  # warm-up
-    best, split = float("inf"), {}
+    best, split, cpu = float("inf"), {}, float("inf")
     for _ in range(args.repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         _, _, rep = build_run_report(run_dir, return_report=True)
         dt = time.perf_counter() - t0
+        cpu = min(cpu, time.process_time() - c0)
         if dt < best:
             best, split = dt, rep.timings_s
-    if args.mc_runs > 0 and "montecarlo" not in stages:  # the runner has no Monte Carlo stage yet
-        from pipeline.errors.imu_grades import parse_imu_section
-        from pipeline.flight import trajectory
-        from pipeline.ins import montecarlo as M
-        from pipeline.ins.config import InsConfig
-
-        traj = trajectory.load(run_dir / "truth.npz")
-        t0 = time.perf_counter()
-        M.analyze(traj, parse_imu_section({}), InsConfig(runs=args.mc_runs))
-        stages["montecarlo (measured here)"] = time.perf_counter() - t0
     m = json.loads((run_dir / "metrics.json").read_text())
     f = m.get("flight", {})
     print(f"flight: f16, {f.get('duration_s', 0) / 60:.1f} min, {f.get('samples')} samples, "
@@ -70,6 +57,7 @@ def main(argv=None) -> int:
     print(f"{'stages total (s)':<40}{total:8.2f}")
     print(f"{'report (s)':<40}{best:8.2f}   ({best / stages['truth']:.2f}x truth stage, {best / total:.2f}x all stages; "
           f"{len(rep.figures)} figures)  " + " ".join(f"{k}={v:.2f}" for k, v in split.items()))
+    print(f"{'report CPU (s)':<40}{cpu:8.2f}")
     if not args.keep:
         shutil.rmtree(root, ignore_errors=True)
     return 0

@@ -18,7 +18,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pipeline.schema import REQUIRED, Field, check_table, unknown_key_error
+from pipeline.schema import REQUIRED, Field, check_table, show_key, unknown_key_error
 from pipeline.usererror import UserError
 
 SUPPORTED_AIRCRAFT = {
@@ -280,7 +280,7 @@ def apply_overrides(scn: Scenario, overrides: dict, where: str = "overrides") ->
         for k in keys[:-1]:
             nxt = node.setdefault(k, {})
             if not isinstance(nxt, dict):
-                raise UserError(f"cannot override '{dotted}': '{k}' is not a table", where)
+                raise UserError(f"cannot override {show_key(dotted)}: {show_key(k)} is not a table", where)
             node = nxt
         node[keys[-1]] = value
     try:
@@ -293,7 +293,7 @@ def apply_overrides(scn: Scenario, overrides: dict, where: str = "overrides") ->
 def _check_rates(sim: dict, where: str) -> None:
     rate, srate = sim["rate_hz"], sim["sample_rate_hz"] or sim["rate_hz"]
     ratio = rate / srate
-    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+    if not math.isfinite(ratio) or ratio > 1e6 or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise UserError(f"expected sample_rate_hz to divide rate_hz ({rate:g} Hz); got {srate:g} Hz",
                         f"{where}.sample_rate_hz")
 

@@ -77,10 +77,16 @@ def check_value(field: Field, value: Any, where: str) -> Any:
     return value
 
 
+def show_key(key) -> str:
+    """A key as an error line shows it: quoted, with control characters escaped (one line)."""
+    key = str(key)
+    return f"'{key}'" if key.isprintable() else repr(key)
+
+
 def unknown_key_error(key: str, known, where: str) -> UserError:
-    hint = difflib.get_close_matches(key, list(known), n=1)
+    hint = difflib.get_close_matches(str(key), list(known), n=1)
     extra = f" (did you mean '{hint[0]}'?)" if hint else ""
-    return UserError(f"unknown key '{key}'{extra}; expected one of: {', '.join(sorted(known))}", where)
+    return UserError(f"unknown key {show_key(key)}{extra}; expected one of: {', '.join(sorted(known))}", where)
 
 
 def check_table(table: Any, fields: Mapping[str, Field], where: str) -> dict:

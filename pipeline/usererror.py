@@ -15,4 +15,6 @@ class UserError(Exception):
     def __init__(self, what: str, where: str | None = None):
         self.what = what
         self.where = where
-        super().__init__(f"{where}: {what}" if where else what)
+        text = f"{where}: {what}" if where else what
+        # one line, whatever the user typed into a key or a value (control characters escaped)
+        super().__init__("".join(c if c.isprintable() else repr(c)[1:-1] for c in text))

@@ -13,8 +13,6 @@ from pipeline.errors.sources import (BaroErrors, ErrorSources, GaussMarkov, Rand
 from pipeline.flight.trajectory import load
 from pipeline.model import budget as bud
 from pipeline.model import covariance as cov
-from pipeline.model.analysis import analyze
-from pipeline.model.config import AnalysisConfig, parse_analysis_section
 from pipeline.model.error_model import Kinematics, ModelConfig
 from pipeline.model.synthetic import maneuvering_flight
 
@@ -86,19 +84,6 @@ def test_budget_table_and_metrics(result):
     assert md.count("\n") == len(b.parts) + 2
 
 
-def test_analyze_entry_point(flight, sources):
-    cfg = parse_analysis_section({"states": 9, "mechanization": "strapdown"})
-    src = ErrorSources(imu=sources.imu, initial=sources.initial)
-    r = analyze(flight, src, cfg)
-    m = r.to_metrics()
-    json.dumps(m, allow_nan=False)
-    assert m["budget"]["rss_residual"] < 1e-9
-    arr = r.arrays()
-    assert arr["budget_sigma_h_m"].shape == (len(r.budget.parts), len(r.covariance.t_s))
-    r2 = analyze(flight, src, AnalysisConfig(cfg.model, budget=False))
-    assert r2.budget is None and np.allclose(r2.covariance.sigma, r.covariance.sigma, rtol=1e-12)
-
-
 def test_zero_sources_are_left_out():
     s = ErrorSources()
     assert s.components() == {}
@@ -107,15 +92,7 @@ def test_zero_sources_are_left_out():
     assert isinstance(s2.imu.gyro.bias, RandomConstant)
 
 
-def test_runner_stages_write_the_run_directory_contract(tmp_path, flight):
-    import json as _json
-
-    from pipeline import scenario
-    from pipeline.model.analysis import stage_budget, stage_covariance
-    from pipeline.rundir import RunDir
-    from pipeline.runner import RunContext
-
-    text = """
+STATIONARY = """
 aircraft = "stationary"
 [initial]
 lat_deg = 45
@@ -132,18 +109,43 @@ tilt_sigma_mrad = [0.5, 0.5, 2.0]
 [analysis]
 states = 9
 """
-    scn = scenario.parse_text(text, str(tmp_path / "s.toml"))
-    ctx = RunContext(scn, RunDir(tmp_path / "run").begin(), quiet=True)
-    ctx.records["truth"] = flight
-    stage_covariance(ctx)
-    stage_budget(ctx)
-    m = _json.loads(_json.dumps(ctx.metrics, allow_nan=False))
+
+
+def test_covariance_and_budget_stages_declare_the_run_directory_contract(tmp_path, flight):
+    """The stages inspipe run runs, on a flight of our choosing: their records' metrics and arrays
+    are what the runner writes (docs/run_directory.md); the budget RSSes to the total."""
+    from pipeline import config, scenario
+    from pipeline.flight.stage import record_of
+    from pipeline.spine import run_stage
+
+    cfg = config.resolve(scenario.parse_text(STATIONARY, str(tmp_path / "s.toml")))
+    truth = record_of(flight)
+    covr = run_stage("covariance", cfg, {"truth": truth})
+    budr = run_stage("budget", cfg, {"truth": truth, "covariance": covr})
+    m = json.loads(json.dumps({**covr.metrics(), **budr.metrics()}, allow_nan=False))
     assert m["imu"]["grade"] == "tactical" and m["imu"]["mechanization"] == "strapdown"
-    assert {s["name"] for s in m["imu"]["sources"]} == set(ctx.records["budget"].parts)
+    assert {s["name"] for s in m["imu"]["sources"]} == set(budr.budget.parts)
     assert m["budget"]["rss_residual"] < 1e-9
-    with np.load(ctx.rd.file("covariance.npz")) as z:
-        for key in ("t_s", "state_names", "sigma", "sigma_h_m", "sigma_v_m", "cep_m",
-                    "budget_names", "budget_horiz_sigma_m"):
-            assert key in z.files, key
-        assert z["budget_horiz_sigma_m"].shape == (len(z["budget_names"]), len(z["t_s"]))
-        assert np.allclose(np.sum(z["budget_horiz_sigma_m"] ** 2, axis=0), z["sigma_h_m"] ** 2, rtol=1e-9)
+    z = covr.arrays()["covariance.npz"]
+    for key in ("t_s", "state_names", "sigma", "sigma_h_m", "sigma_v_m", "cep_m"):
+        assert key in z, key
+    bz = budr.arrays()["budget.npz"]
+    assert bz["sigma_h_m"].shape == (len(bz["sources"]), len(z["t_s"]))
+    assert np.allclose(np.sum(bz["sigma_h_m"] ** 2, axis=0), z["sigma_h_m"] ** 2, rtol=1e-9)
+    assert np.array_equal(bz["t_s"], z["t_s"])
+
+
+def test_budget_off_skips_the_stage_and_leaves_the_covariance_unchanged(tmp_path, flight):
+    from pipeline import config, scenario
+    from pipeline.flight.stage import record_of
+    from pipeline.runner import plan
+    from pipeline.spine import run_stage
+
+    on = config.resolve(scenario.parse_text(STATIONARY, str(tmp_path / "s.toml")))
+    off = config.resolve(scenario.apply_overrides(on.scenario, {"analysis.budget": False}))
+    assert dict((s.name, r) for s, r in plan(off))["budget"] == "analysis.budget = false"
+    assert dict((s.name, r) for s, r in plan(on))["budget"] is None
+    truth = record_of(flight)
+    a = run_stage("covariance", on, {"truth": truth}).result
+    b = run_stage("covariance", off, {"truth": truth}).result
+    assert np.array_equal(a.sigma, b.sigma)

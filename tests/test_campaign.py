@@ -184,12 +184,7 @@ def test_bad_campaign_is_refused_before_any_work(workdir, cli, text, where, what
     assert not out.exists()  # nothing written
 
 
-def test_unknown_imu_grade_is_refused_when_the_imu_validator_is_registered(workdir):
-    spec.ensure_section_validators()
-    from pipeline import scenario
-
-    if "imu" not in scenario.SECTION_VALIDATORS:
-        pytest.skip("no [imu] validator registered yet")
+def test_unknown_imu_grade_is_refused_at_planning(workdir):
     camp = spec.parse_text('scenarios = ["scn/stat.toml"]\n[matrix]\n"imu.grade" = ["tactical", "bogus"]\n',
                            str(workdir / "imu.toml"))
     with pytest.raises(UserError, match="bogus"):

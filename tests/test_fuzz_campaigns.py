@@ -7,12 +7,16 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pipeline.campaign import spec
-from pipeline.toml_out import dumps
+import tomli_w
+
 from pipeline.usererror import UserError
 
 KEYS = ["imu.grade", "ins.mechanization", "ins.runs", "ins.seed", "analysis.states", "initial.alt_m",
         "initial.heading_deg", "environment.seed", "outputs.report", "imu.gyro_bias_deg_h", "bogus.key",
         "initial.lat_deg", "simulation.rate_hz", "analysis.step_s"]
+#: keys as users type them: the known ones, and any Unicode (quoted by the TOML writer)
+ANY_KEY = st.one_of(st.sampled_from(KEYS), st.sampled_from(KEYS), st.text(min_size=1, max_size=10),
+                    st.text(min_size=1, max_size=10).map(lambda k: "imu." + k))
 VALUES = st.one_of(st.sampled_from(["navigation", "tactical", "platform", "strapdown", "both", "x"]),
                    st.integers(-5, 500), st.floats(-1e4, 1e4, allow_nan=False), st.booleans(),
                    st.floats(allow_nan=True), st.text(max_size=4))
@@ -36,7 +40,7 @@ def campaign_docs(draw):
         doc["matrix"] = {k: draw(st.lists(VALID[k], min_size=1, max_size=2)) for k in keys[:2]}
         doc["overrides"] = {k: draw(VALID[k]) for k in keys[2:]}
         if draw(st.integers(0, 2)) == 0:
-            doc[draw(st.sampled_from(["matrix", "overrides"]))][draw(st.sampled_from(KEYS))] = draw(VALUES)
+            doc[draw(st.sampled_from(["matrix", "overrides"]))][draw(ANY_KEY)] = draw(VALUES)
         return doc
     doc = {}
     if draw(st.integers(0, 9)):
@@ -46,9 +50,9 @@ def campaign_docs(draw):
     if draw(st.booleans()):
         doc["name"] = draw(st.one_of(st.text(alphabet="abc_", max_size=6), st.integers()))
     if draw(st.booleans()):
-        doc["overrides"] = draw(st.dictionaries(st.sampled_from(KEYS), VALUES, max_size=3))
+        doc["overrides"] = draw(st.dictionaries(ANY_KEY, VALUES, max_size=3))
     if draw(st.booleans()):
-        doc["matrix"] = draw(st.dictionaries(st.sampled_from(KEYS), st.one_of(
+        doc["matrix"] = draw(st.dictionaries(ANY_KEY, st.one_of(
             st.lists(VALUES, min_size=0, max_size=3), VALUES), max_size=2))
     if draw(st.integers(0, 4)) == 0:
         doc["outputs"] = draw(st.dictionaries(st.sampled_from(["dir", "report", "pdf", "parquet", "bogus"]),
@@ -66,8 +70,8 @@ def test_generated_campaigns_plan_or_user_error(tmp_path, doc):
     from pipeline.scenario_files import bundled_dir
 
     try:
-        text = dumps(doc)
-    except TypeError:
+        text = tomli_w.dumps(doc)
+    except (TypeError, ValueError):
         return
     path = bundled_dir() / "campaigns" / "fuzz.toml"  # resolves relative globs like a bundled campaign
     out = tmp_path / "never_written"

@@ -9,7 +9,9 @@ from hypothesis import strategies as st
 
 from pipeline import scenario
 from pipeline.cli import main
-from pipeline.toml_out import dumps
+import tomli_w
+
+from pipeline import config
 from pipeline.usererror import UserError
 
 _SCALARS = st.one_of(
@@ -113,8 +115,8 @@ def mutated_docs(draw):
             del target[key]
         elif what == 1:
             target[key] = draw(_SCALARS)
-        elif what == 2:
-            target["bogus_" + key] = 1
+        elif what == 2:  # any key a user can type, quoted by the writer when it has to be
+            target[draw(st.one_of(st.just("bogus_" + key), st.text(min_size=1, max_size=12)))] = 1
         elif what == 3:
             doc[draw(st.sampled_from(["imu", "ins", "extra", "initial"]))] = draw(_SCALARS)
         elif what == 5:
@@ -130,7 +132,7 @@ def mutated_docs(draw):
 def _check(text: str):
     try:
         scn = scenario.parse_text(text, "fuzz.toml")
-        scenario.validate_sections(scn)
+        config.resolve(scn)
     except UserError as exc:
         msg = str(exc)
         assert msg.startswith("fuzz.toml") and "\n" not in msg.strip()
@@ -143,8 +145,8 @@ def _check(text: str):
 @given(mutated_docs())
 def test_generated_scenarios_accepted_or_user_error(doc):
     try:
-        text = dumps(doc)
-    except TypeError:
+        text = tomli_w.dumps(doc)
+    except (TypeError, ValueError):
         return  # not representable as TOML by construction
     scn = _check(text)
     if scn is not None and _cheap_to_fly(scn):
@@ -179,3 +181,38 @@ def test_corrupted_bytes_accepted_or_user_error(tmp_path_factory, data, where):
     f.write_bytes(blob)
     code = main(["validate", str(f)])
     assert code in (0, 2)
+
+
+_BASE = ('aircraft = "stationary"\n[initial]\nlat_deg = 45.0\nlon_deg = 0.0\nalt_m = 0.0\n'
+         '[[segment]]\ntype = "hold"\nduration_s = 10.0\n')
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.text(min_size=1, max_size=10), min_size=1, max_size=3),
+       st.one_of(st.text(max_size=10), st.integers(-10, 10).map(str), st.sampled_from(["1", "true", "[1, 2]", "1e9"])))
+def test_set_overrides_of_any_key_accepted_or_user_error(tmp_path_factory, parts, value):
+    """``--set KEY=VALUE`` as a user types it (any Unicode in the key, dotted into tables): the
+    production path (``scenario_from_args`` → resolve) accepts it or refuses with one UserError
+    line naming the file — never another exception."""
+    import argparse
+
+    from pipeline.commands.fly import scenario_from_args
+
+    f = tmp_path_factory.mktemp("set") / "s.toml"
+    f.write_text(_BASE, encoding="utf-8")
+    key = ".".join(p.replace("=", "") or "x" for p in parts)
+    try:
+        config.resolve(scenario_from_args(argparse.Namespace(scenario=str(f), set=[f"{key}={value}"])))
+    except UserError as exc:
+        msg = str(exc)
+        assert "\n" not in msg.strip() and ("s.toml" in msg or msg.startswith("--set")), msg
+
+
+def test_set_with_a_unicode_key_is_one_line_exit_2(tmp_path, capsys):
+    """The case that used to end in a traceback: the key is written back quoted, then refused."""
+    f = tmp_path / "s.toml"
+    f.write_text(_BASE, encoding="utf-8")
+    code = main(["run", str(f), "-o", str(tmp_path / "out"), "--set", "imu.gyro_bias_deg_h²=1"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "gyro_bias_deg_h²" in err[0] and "imu" in err[0], err
+    assert not (tmp_path / "out").exists()

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from pipeline import scenario
+from pipeline import config, scenario
 from pipeline.errors import imu_grades
 from pipeline.errors.sources import GaussMarkov, RandomConstant
 from pipeline.model import config as model_config
@@ -73,9 +73,7 @@ def test_scenario_section_full():
     assert isinstance(imu_grades.parse_imu_section({"baro": {"bias_sigma_m": 5}}).baro.bias, RandomConstant)
 
 
-def test_validators_registered_and_run_from_a_scenario_file():
-    assert scenario.SECTION_VALIDATORS["imu"] is imu_grades.parse_imu_section
-    assert scenario.SECTION_VALIDATORS["analysis"] is model_config.parse_analysis_section
+def test_sections_resolved_once_from_a_scenario_file():
     text = """
 aircraft = "stationary"
 [initial]
@@ -93,9 +91,10 @@ states = 8
 mechanization = "platform"
 """
     scn = scenario.parse_text(text, "t.toml")
-    out = scenario.validate_sections(scn)
-    assert out["imu"].imu.grade == "consumer_mems"
-    assert out["analysis"].model.states == 8
+    cfg = config.resolve(scn)
+    assert cfg.sources.imu.grade == "consumer_mems"
+    assert cfg.analysis.model.states == 8
+    assert cfg.ins.mechanization == "platform" and cfg.ins.vertical == "external"  # follow [analysis]
 
 
 @pytest.mark.parametrize("table, match", [

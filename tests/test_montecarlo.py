@@ -8,14 +8,17 @@ import math
 import numpy as np
 import pytest
 
-from pipeline import UserError, scenario
+from pipeline import UserError, config, scenario
 from pipeline.earth import G0_MPS2
 from pipeline.errors import imu_grades
 from pipeline.errors import sources as S
 from pipeline.ins import imu as im
 from pipeline.ins import kinematic, montecarlo, realize, replica
-from pipeline.ins.config import InsConfig, parse_ins_section
+from pipeline.ins.config import parse_ins_section
 from pipeline.model.error_model import ModelConfig
+from pipeline.spine import run_stage
+
+from conftest import make_config
 
 DEG_H = math.radians(1.0) / 3600.0
 ARCMIN = math.radians(1.0 / 60.0)
@@ -119,21 +122,39 @@ def test_linear_vs_nonlinear_on_jsbsim_flight(jsbsim30, mechanization, vertical,
             assert small[2] < 0.01 and small[8] < 0.01, small
 
 
+GRADE_TABLE = {"grade": "navigation",
+               "initial": {"position_sigma_m": 5.0, "velocity_sigma_mps": 0.02, "tilt_sigma_mrad": [0.05, 0.05, 0.5]},
+               "gravity": {}}
+
+
 @pytest.fixture(scope="module")
 def grade_sources():
-    return imu_grades.parse_imu_section({
-        "grade": "navigation",
-        "initial": {"position_sigma_m": 5.0, "velocity_sigma_mps": 0.02, "tilt_sigma_mrad": [0.05, 0.05, 0.5]},
-        "gravity": {}})
+    return imu_grades.parse_imu_section(GRADE_TABLE)
+
+
+def ins(**table):
+    """An [ins] configuration through its one declaration (workers = 1 unless given)."""
+    return parse_ins_section({"workers": 1, **table})
+
+
+def run_montecarlo(traj, imu=None, sources=None, **ins_table):
+    """The montecarlo stage, as inspipe run runs it, on a truth of the test's choosing."""
+    import dataclasses
+
+    from pipeline.flight.stage import record_of
+
+    cfg = make_config(imu=imu if imu is not None else GRADE_TABLE, ins=ins_table, rate_hz=1.0 / traj.dt_s)
+    if sources is not None:
+        cfg = dataclasses.replace(cfg, sources=sources)
+    return run_stage("montecarlo", cfg, {"truth": record_of(traj)})
 
 
 @pytest.fixture(scope="module")
-def consistency_run(grade_sources):
+def consistency_run():
     """N = 200 runs, navigation grade (bias, in-run Gauss-Markov, ARW/VRW, scale factor),
     initial errors and the gravity disturbance, 20-min maneuvering flight, 9-state free inertial."""
     tr = kinematic.maneuvering(1200.0, 50.0)
-    cfg = InsConfig(runs=200, seed=20261213, vertical="free", confidence=0.99)
-    return montecarlo.analyze(tr, grade_sources, cfg)
+    return run_montecarlo(tr, runs=200, seed=20261213, vertical="free", confidence=0.99, mechanization="both")
 
 
 @pytest.mark.parametrize("mechanization", ["platform", "strapdown"])
@@ -151,10 +172,10 @@ def test_sample_sigma_within_chi_square_bounds(consistency_run, mechanization):
 
 
 def test_metrics_are_json_and_complete(consistency_run):
-    m = json.loads(json.dumps(consistency_run.to_metrics()))
+    m = json.loads(json.dumps(consistency_run.metrics(), allow_nan=False))
     for mech in ("platform", "strapdown"):
         assert m["closure"][mech]["horizontal_m_per_h"] < 1.0
-        mc = m["monte_carlo"][mech]
+        mc = m["montecarlo"][mech]
         assert mc["runs"] == 200 and mc["runs_used"] == 200 and mc["diverged"] == []
         ratios = mc["consistency"]["sigma_ratio"]
         assert set(ratios) == set(replica.STATES)
@@ -163,16 +184,15 @@ def test_metrics_are_json_and_complete(consistency_run):
 
 def test_monte_carlo_is_reproducible_from_the_seed(grade_sources):
     imu = im.synthesize(kinematic.maneuvering(60.0, 50.0))
-    cfg = InsConfig(runs=4, seed=9, mechanization="strapdown")
-    a = montecarlo.monte_carlo(imu, grade_sources, cfg, "strapdown")
-    b = montecarlo.monte_carlo(imu, grade_sources, InsConfig(runs=4, seed=9, workers=2), "strapdown")
+    a = montecarlo.monte_carlo(imu, grade_sources, ins(runs=4, seed=9), "strapdown")
+    b = montecarlo.monte_carlo(imu, grade_sources, ins(runs=4, seed=9, workers=2), "strapdown")
     np.testing.assert_array_equal(a.err, b.err)  # threads do not change any run
-    c = montecarlo.monte_carlo(imu, grade_sources, InsConfig(runs=4, seed=10), "strapdown")
+    c = montecarlo.monte_carlo(imu, grade_sources, ins(runs=4, seed=10), "strapdown")
     assert not np.allclose(a.err[:, -1], c.err[:, -1])
 
 
 # ----------------------------------------------------------------------------- bad input
-@pytest.mark.parametrize("table,key", [({"runs": 0}, "runs"), ({"runs": -5}, "runs"),
+@pytest.mark.parametrize("table,key", [({"runs": 0}, "runs"), ({"runs": -5}, "runs"), ({"runs": 1}, "runs"),
                                        ({"mechanization": "gimbal"}, "mechanization"),
                                        ({"vertical": "baro2"}, "vertical"),
                                        ({"imu_rate_hz": -1.0}, "imu_rate_hz"),
@@ -182,15 +202,28 @@ def test_bad_ins_section(table, key):
             '[[segment]]\ntype = "hold"\nduration_s = 60\n[ins]\n'
             + "".join(f"{k} = {json.dumps(v)}\n" for k, v in table.items()))
     scn = scenario.parse_text(text, "scn.toml")
-    assert scenario.SECTION_VALIDATORS["ins"] is parse_ins_section
     with pytest.raises(UserError, match=rf"scn\.toml: ins.*{key}"):
-        scenario.validate_sections(scn)
+        config.resolve(scn)
 
 
-def test_imu_rate_not_dividing_truth_rate_is_a_user_error(grade_sources):
-    tr = kinematic.maneuvering(20.0, 50.0)
-    with pytest.raises(UserError, match=r"ins\.imu_rate_hz.*divides the truth rate 50 Hz"):
-        montecarlo.analyze(tr, grade_sources, InsConfig(runs=2, imu_rate_hz=30.0), covariance=False)
+def test_imu_rate_not_dividing_truth_rate_is_refused_before_any_work():
+    """Caught when the configuration is resolved (before the flight), naming the key."""
+    with pytest.raises(UserError, match=r"ins\.imu_rate_hz.*divides the truth sample rate 50 Hz"):
+        make_config(ins={"imu_rate_hz": 30.0}, rate_hz=50.0)
+    assert make_config(ins={"imu_rate_hz": 25.0}, rate_hz=50.0).ins.imu_rate_hz == 25.0
+
+
+def test_ins_keys_left_out_follow_the_analysis_model():
+    """The documented derived defaults are the values used: mechanization and vertical channel
+    from [analysis]; baro_tau_s only with the baro loop."""
+    c = make_config(analysis={"states": 8, "mechanization": "platform"}).ins
+    assert (c.mechanization, c.vertical, c.baro_tau_s) == ("platform", "external", None)
+    c = make_config(analysis={"states": 9, "baro_tau_s": 60.0}).ins
+    assert (c.mechanization, c.vertical, c.baro_tau_s) == ("strapdown", "baro", 60.0)
+    c = make_config(ins={"vertical": "baro"}).ins
+    assert (c.vertical, c.baro_tau_s) == ("baro", 100.0)
+    c = make_config(ins={"mechanization": "both", "vertical": "free", "baro_tau_s": 50.0}).ins
+    assert (c.mechanizations, c.vertical, c.baro_tau_s) == (("platform", "strapdown"), "free", None)
 
 
 @pytest.fixture(scope="module")
@@ -205,14 +238,13 @@ def runaway():
 def test_divergence_names_run_and_seed(runaway):
     imu, src = runaway
     with pytest.raises(UserError, match=r"strapdown run \d+ \(seed 5, spawn_key \(\d+,\)\) diverged"):
-        montecarlo.monte_carlo(imu, src, InsConfig(runs=20, seed=5), "strapdown")
+        montecarlo.monte_carlo(imu, src, ins(runs=20, seed=5), "strapdown")
 
 
 @pytest.mark.parametrize("mechanization", ["platform", "strapdown"])
 def test_diverged_runs_are_reported_and_never_averaged(runaway, mechanization):
     imu, src = runaway
-    cfg = InsConfig(runs=20, seed=5, on_divergence="exclude")
-    mc = montecarlo.monte_carlo(imu, src, cfg, mechanization)
+    mc = montecarlo.monte_carlo(imu, src, ins(runs=20, seed=5, on_divergence="exclude"), mechanization)
     bad = [d["run"] for d in mc.diverged]
     assert 0 < len(bad) < 20 and mc.used == 20 - len(bad)
     # the diverged runs are exactly those with the largest biases
@@ -228,36 +260,21 @@ def test_consistency_on_jsbsim_flight_tactical_grade(jsbsim30):
     """N = 200 tactical-grade runs on the 30-min JSBSim flight, the paper's 8-state setting
     (altitude from outside), both mechanizations: every sample σ / covariance σ at the 10
     checkpoints inside the 99 % family-wise chi-square interval, means consistent with zero."""
-    src = imu_grades.parse_imu_section({
-        "grade": "tactical",
-        "initial": {"position_sigma_m": 5.0, "velocity_sigma_mps": 0.05, "tilt_sigma_mrad": [0.1, 0.1, 1.0]},
-        "gravity": {}})
-    res = montecarlo.analyze(jsbsim30, src, InsConfig(runs=200, seed=3, vertical="external"))
+    table = {"grade": "tactical",
+             "initial": {"position_sigma_m": 5.0, "velocity_sigma_mps": 0.05, "tilt_sigma_mrad": [0.1, 0.1, 1.0]},
+             "gravity": {}}
+    res = run_montecarlo(jsbsim30.truth, imu=table, runs=200, seed=3, vertical="external", mechanization="both")
     for mech, c in res.consistency.items():
         assert c.passed, (mech, c.to_metrics())
         assert c.ratio.shape == (10, 8)
 
 
-def test_consistency_baro_aided(grade_sources):
+def test_consistency_baro_aided():
     """Baro-aided vertical channel (second-order loop, τ = 60 s) with a Gauss-Markov baro bias
     and white baro noise: N = 200 runs against the 9-state baro-damped covariance."""
-    import dataclasses
-    baro = imu_grades.parse_imu_section({"grade": "navigation",
-                                         "baro": {"bias_sigma_m": 10.0, "bias_tau_s": 600.0, "noise_m_rhz": 0.5}}).baro
-    src = dataclasses.replace(grade_sources, baro=baro)
+    table = {**GRADE_TABLE, "baro": {"bias_sigma_m": 10.0, "bias_tau_s": 600.0, "noise_m_rhz": 0.5}}
     tr = kinematic.maneuvering(1200.0, 50.0)
-    res = montecarlo.analyze(tr, src, InsConfig(runs=200, seed=11, vertical="baro", baro_tau_s=60.0))
+    res = run_montecarlo(tr, imu=table, runs=200, seed=11, vertical="baro", baro_tau_s=60.0, mechanization="both")
     for mech, c in res.consistency.items():
         assert c.passed, (mech, c.to_metrics())
         assert c.ratio.shape == (10, 9)
-
-
-def test_single_run_has_no_consistency_and_strict_json(grade_sources):
-    """One run: no sample σ, so no consistency check; the metrics stay strict JSON (no NaN)."""
-    import orjson
-    res = montecarlo.analyze(kinematic.maneuvering(30.0, 50.0), grade_sources,
-                             InsConfig(runs=1, seed=2, mechanization="strapdown"))
-    assert res.consistency == {}
-    m = orjson.loads(orjson.dumps(res.to_metrics()))
-    assert m["monte_carlo"]["strapdown"]["final_std"]["dv_N"] is None
-    assert m["monte_carlo"]["strapdown"]["runs_used"] == 1

@@ -31,7 +31,7 @@ def kin():
 
 @pytest.mark.parametrize("vertical", ["free", "baro", "external"])
 def test_platform_closure_30min(kin, vertical):
-    m = montecarlo.closure(kin, "platform", vertical).to_metrics()
+    m = montecarlo.closure(kin, "platform", vertical, baro_tau_s=100.0).to_metrics()
     assert m["horizontal_max_m"] < _closure_bound_m(kin), m
     assert m["vertical_max_m"] < _closure_bound_m(kin), m
     assert m["horizontal_m_per_h"] < 1.0

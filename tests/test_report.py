@@ -205,15 +205,15 @@ def test_every_axis_is_labelled_with_a_unit(full_report):
 
 # ----------------------------------------------------------------------------- flight content
 def test_maneuver_table_follows_the_physics(truth_run, truth_report):
-    """The segment figures the report shows (the runner's, plus the report's duration, heading
-    and altitude change) against the truth arrays and the commanded maneuvers."""
+    """The segment figures the report shows (metrics.json["flight"], from the truth stage: its
+    duration, heading and altitude change) against the truth arrays and the commanded maneuvers."""
     from pipeline.flight import trajectory
     from pipeline.flight.canned import canned_scenario
-    from reports.flight import load_factor_g, segment_extras
+    from reports.flight import load_factor_g
 
     traj = trajectory.load(truth_run / "truth.npz")
     segs = json.loads((truth_run / "metrics.json").read_text())["flight"]["segments"]
-    extras = segment_extras(traj)
+    extras = segs
     assert [e["name"] for e in extras] == [s["name"] for s in segs] == [s[0] for s in traj.segment_spans()]
     # the segments tile the flight
     assert sum(e["duration_s"] for e in extras) == pytest.approx(traj.duration_s, abs=1e-9)
@@ -256,23 +256,18 @@ def test_unreadable_array_file_is_reported_not_fatal(truth_run, tmp_path):
     assert len(rep.figures) == FLIGHT_FIGURES
 
 
-def test_flight_figures_without_flight_metrics_come_from_the_truth(truth_run, tmp_path):
-    from pipeline.flight import trajectory
-    from pipeline.runner import flight_metrics
-    from pipeline.scenario import load
-
+def test_a_run_without_flight_metrics_says_so(truth_run, tmp_path):
+    """The report reads the run directory only: without metrics.json["flight"] it computes
+    nothing of its own, names what is missing, and still builds."""
     d = tmp_path / "no_flight_metrics"
     shutil.copytree(truth_run, d)
     m = json.loads((d / "metrics.json").read_text())
-    expected = m.pop("flight")
+    m.pop("flight")
     (d / "metrics.json").write_text(json.dumps(m))
     html_path, _, rep = build_run_report(d, pdf=False, return_report=True)
-    text = html_path.read_text(encoding="utf-8")
-    assert "Computed by the report from truth.npz" in text
-    again = flight_metrics(trajectory.load(d / "truth.npz"), load(d / "scenario.toml"))
-    assert fmt(again["max_load_factor_g"]) == fmt(expected["max_load_factor_g"])
-    assert any(n.source == "truth.npz (computed by the report): max_load_factor_g"
-               and n.text == fmt(expected["max_load_factor_g"]) for n in rep.numbers)
+    assert not any(n.source.startswith("truth.npz") for n in rep.numbers)
+    assert not any(n.source.startswith("metrics.json: flight") for n in rep.numbers)
+    assert len(rep.figures) == FLIGHT_FIGURES  # the plots come from truth.npz, which is there
 
 
 def test_not_a_run_directory_is_a_user_error(tmp_path, cli):

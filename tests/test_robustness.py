@@ -73,17 +73,48 @@ def test_sigkill_at_random_points_then_rerun(tmp_path, reference):
     assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in ref_dir.iterdir())
 
 
+def test_sigkill_of_a_run_leaves_no_process_behind(tmp_path, reference):
+    """A run starts no helper process: SIGKILL of the run (mid-flight, mid-analysis) leaves its
+    process group empty at once — nothing re-parented keeps computing or writing."""
+    _, wall = reference
+    for frac in (0.2, 0.6):
+        proc = subprocess.Popen(_cmd(tmp_path / f"k{frac}"), env=_env(), stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, start_new_session=True)
+        time.sleep(frac * wall)
+        alive = proc.poll() is None
+        proc.send_signal(signal.SIGKILL) if alive else None
+        proc.wait()
+        time.sleep(0.2)
+        with pytest.raises(ProcessLookupError):
+            os.killpg(proc.pid, 0)  # no process of the run's group is left
+
+
+class _Broken:
+    """A stage record whose figures turn NaN (for the guard below)."""
+
+    written = ()
+
+    def metrics(self):
+        return {"covariance": {"sigma_h_m": {"final": float("nan")}}}
+
+    def arrays(self):
+        return {}
+
+
+def broken_stage(cfg, inputs, out=None, progress=None):
+    return _Broken()
+
+
 def test_nonfinite_result_is_refused(tmp_path, monkeypatch):
     """A stage whose figures turn NaN/Inf is stopped with the stage and the key, and the run is
     not marked complete."""
     from pipeline import runner
     from pipeline.flight.canned import canned_scenario
+    from pipeline.spine import STAGES, Stage
     from pipeline.usererror import UserError
 
-    def broken(ctx):
-        ctx.metrics["covariance"] = {"sigma_h_m": {"final": float("nan")}}
-
-    monkeypatch.setattr(runner, "STAGES", [runner.STAGES[0], ("covariance", broken)])
+    monkeypatch.setattr(runner, "STAGES", (STAGES[0], Stage("covariance", "tests.test_robustness:broken_stage",
+                                                            needs=("truth",))))
     with pytest.raises(UserError, match=r"covariance: non-finite value at metrics.json covariance.sigma_h_m.final"):
         runner.run_scenario(canned_scenario("c172p_short"), tmp_path / "r", quiet=True, report=False)
     assert not rundir.is_complete(tmp_path / "r")

@@ -109,17 +109,31 @@ def test_fly_writes_complete_run_from_any_directory(tmp_path, cli):
 
 def test_scenario_reference_is_current():
     """aircraft_scenarios/README.md is generated from the schemas; regenerate when they change."""
-    assert (bundled_dir() / "README.md").read_text() == scenario.markdown_reference() + "\n"
+    from pipeline import config
+
+    assert (bundled_dir() / "README.md").read_text() == config.markdown_reference() + "\n"
 
 
 @pytest.mark.parametrize("name", bundled_names())
 def test_toml_writer_round_trips_bundled_scenarios(name):
     import tomllib
 
-    from pipeline.toml_out import dumps
+    import tomli_w
 
     scn = scenario.load(bundled_dir() / f"{name}.toml")
-    assert tomllib.loads(dumps(scn.raw)) == scn.raw
+    assert tomllib.loads(tomli_w.dumps(scn.raw)) == scn.raw
+
+
+def test_override_keys_with_any_unicode_are_quoted_and_validated():
+    """A key a user can type (here with a superscript) survives the write-back and is refused by
+    its section as unknown, with a hint — one UserError line, not a TOML error."""
+    from pipeline import config
+
+    scn = scenario.parse_text(BASE + LEVEL, "a.toml")
+    new = scenario.apply_overrides(scn, {"imu.gyro_bias_deg_h²": 1})
+    assert new.section("imu") == {"gyro_bias_deg_h²": 1}
+    with pytest.raises(UserError, match=r"a\.toml.*imu.*unknown key 'gyro_bias_deg_h²'"):
+        config.resolve(new)
 
 
 def test_overrides_are_validated_and_resolved():

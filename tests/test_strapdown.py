@@ -80,7 +80,7 @@ def _closure_bound_m(traj) -> float:
 
 @pytest.mark.parametrize("vertical", ["free", "baro", "external"])
 def test_closure_on_30min_maneuvering_flight(kin30, kin30_imu, vertical):
-    c = montecarlo.closure(kin30_imu, "strapdown", vertical)
+    c = montecarlo.closure(kin30_imu, "strapdown", vertical, baro_tau_s=100.0)
     m = c.to_metrics()
     bound = _closure_bound_m(kin30)
     assert m["horizontal_max_m"] < bound, m
@@ -95,7 +95,7 @@ def test_closure_on_30min_maneuvering_flight(kin30, kin30_imu, vertical):
 def test_closure_on_canned_jsbsim_flights(path):
     tr = load(path)
     for vertical in ("free", "external"):
-        m = montecarlo.closure(tr, "strapdown", vertical).to_metrics()
+        m = montecarlo.closure(tr, "strapdown", vertical, baro_tau_s=100.0).to_metrics()
         assert m["horizontal_max_m"] < _closure_bound_m(tr), m
         assert m["vertical_max_m"] < _closure_bound_m(tr), m
 

@@ -39,6 +39,7 @@ from pipeline.earth import G0_MPS2
 from pipeline.errors.sources import (BaroErrors, ErrorSources, GaussMarkov, GravityDisturbance,
                                      ImuErrors, InitialErrors, RandomConstant, RandomWalk,
                                      SensorErrors, SpatialGaussMarkov, WhiteNoise)
+from pipeline.schema import show_key
 from pipeline.usererror import UserError
 
 PRESET_FILE = Path(__file__).with_name("imu_grades.toml")
@@ -108,7 +109,7 @@ def _collect(table: dict, quantities: dict[str, dict[str, float]], where: str, *
         if key not in keymap:
             known = list(keymap) + list(extra)
             hint = difflib.get_close_matches(key, known, n=1)
-            raise UserError(f"unknown key '{key}'" + (f" (did you mean '{hint[0]}'?)" if hint else "")
+            raise UserError(f"unknown key {show_key(key)}" + (f" (did you mean '{hint[0]}'?)" if hint else "")
                             + f"; expected one of: {', '.join(sorted(known))}", where)
         q, factor = keymap[key]
         loc = f"{where}.{key}"

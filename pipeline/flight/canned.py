@@ -44,8 +44,17 @@ def refly(name: str) -> Trajectory:
     return make_truth(canned_scenario(name))
 
 
+#: rounding allowance of the fields numpy derives from JSBSim's outputs (``a_eb_n`` by einsum and
+#: cross products, attitude matrices): numpy picks SIMD/FMA kernels by CPU at run time, so the
+#: same JSBSim states may round differently in the last bits on another machine (seen: 1.4e-17
+#: m/s² in a_eb_n).  In units of the field's largest magnitude; any change of JSBSim itself or of
+#: the controller moves the truth by many orders of magnitude more.
+ROUNDING_ULPS = 16
+
+
 def compare(stored: Trajectory, new: Trajectory) -> list[str]:
-    """Differences between two truths, one line per field that moved (empty: bit-identical)."""
+    """Differences between two truths, one line per field that moved beyond rounding (empty:
+    identical, or within :data:`ROUNDING_ULPS` of the field's scale)."""
     if len(stored) != len(new):
         return [f"sample count {len(stored)} -> {len(new)} "
                 f"(duration {stored.duration_s:.2f} s -> {new.duration_s:.2f} s)"]
@@ -54,6 +63,9 @@ def compare(stored: Trajectory, new: Trajectory) -> list[str]:
         a, b = getattr(stored, f), getattr(new, f)
         if not np.array_equal(a, b):
             d = np.abs(np.asarray(a, float) - np.asarray(b, float))
+            scale = float(np.max(np.abs(np.asarray(a, float)))) if np.size(a) else 0.0
+            if f not in ("t_s", "segment") and d.max() <= ROUNDING_ULPS * np.finfo(float).eps * scale:
+                continue
             k = int(np.argmax(d.reshape(len(a), -1).max(axis=1)))
             out.append(f"{f}: max |diff| {d.max():.3g} (first at t = {stored.t_s[k]:.2f} s)")
     return out

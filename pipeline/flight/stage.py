@@ -13,7 +13,7 @@ import numpy as np
 from pipeline.earth import G0_MPS2
 from pipeline.flight.trajectory import Trajectory
 from pipeline.flight.truth import make_truth
-from pipeline.spine import Record
+from pipeline.record import Record
 
 CSV_NAME = "truth.csv"
 
@@ -38,8 +38,15 @@ def run(cfg, inputs, out: Path | None = None, progress=None) -> TruthRecord:
     if cfg.outputs.csv and out is not None:
         traj.to_csv(Path(out) / CSV_NAME)
         written = (CSV_NAME,)
-    return TruthRecord(traj, flight_metrics(traj, {s.name: s.type for s in scn.segments},
-                                            scn.sample_rate_hz), written)
+    return record_of(traj, scn, written)
+
+
+def record_of(traj: Trajectory, scn=None, written: tuple[str, ...] = ()) -> TruthRecord:
+    """The truth record of a trajectory flown (or loaded) for scenario ``scn`` (its segment types
+    and sample rate label the figures; without it, the trajectory's own)."""
+    kinds = {s.name: s.type for s in scn.segments} if scn is not None else {}
+    rate = scn.sample_rate_hz if scn is not None else 1.0 / traj.dt_s
+    return TruthRecord(traj, flight_metrics(traj, kinds, rate), written)
 
 
 def flight_metrics(traj: Trajectory, kinds: dict[str, str], sample_rate_hz: float) -> dict:

@@ -74,11 +74,13 @@ class Closure:
 
 
 def closure(traj: Trajectory | im.ImuIncrements, mechanization: str, vertical: str = "free",
-            imu_rate_hz: float = 0.0, output_interval_s: float = 1.0) -> Closure:
+            imu_rate_hz: float = 0.0, output_interval_s: float = 1.0, baro_tau_s: float | None = None,
+            baro_order: int = 2) -> Closure:
     """Run one error-free replica over the whole flight."""
     imu = traj if isinstance(traj, im.ImuIncrements) else im.synthesize(traj, imu_rate_hz)
     oe = _out_every(imu, output_interval_s)
-    out = replica.run(imu, mechanization, None, vertical=vertical, out_every=oe)
+    out = replica.run(imu, mechanization, None, vertical=vertical, out_every=oe, baro_tau_s=baro_tau_s,
+                      baro_order=baro_order)
     hz, vt = replica.position_error_m(out.err, imu.truth, oe)
     return Closure(mechanization, vertical, out.t_s, hz[0], vt[0],
                    np.linalg.norm(out.err[0, :, 0:3], axis=1), np.linalg.norm(out.err[0, :, 5:8], axis=1))

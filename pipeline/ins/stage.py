@@ -21,7 +21,7 @@ from pipeline.flight.trajectory import Trajectory
 from pipeline.ins import imu as im
 from pipeline.ins import montecarlo as M
 from pipeline.ins.config import InsConfig
-from pipeline.spine import Record
+from pipeline.record import Record
 from pipeline.states import ERROR_KEYS, STATE_NAMES
 
 CLOSURE_BOUND_M_PER_H = 1.0  # an ideal-IMU replica drifts < 1 m per hour
@@ -115,7 +115,8 @@ def run(cfg, inputs, out=None, progress=None) -> MonteCarloRecord:
     imu = im.synthesize(traj, ins.imu_rate_hz, where=f"{ins.where}.imu_rate_hz")
     runs, closure, cov, cons, lvn = {}, {}, {}, {}, {}
     for mech in ins.mechanizations:
-        closure[mech] = M.closure(imu, mech, ins.vertical, output_interval_s=ins.output_interval_s)
+        closure[mech] = M.closure(imu, mech, ins.vertical, output_interval_s=ins.output_interval_s,
+                                  baro_tau_s=ins.baro_tau_s, baro_order=ins.baro_order)
         runs[mech] = mc = M.monte_carlo(imu, cfg.sources, ins, mech)
         cov[mech] = _covariance_for(cov_rec, cfg, mech, imu)
         cons[mech] = M.consistency(mc, *cov[mech], ins.confidence)

@@ -12,7 +12,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from pipeline.spine import Record
+from pipeline.record import Record
 
 
 @dataclass(frozen=True, eq=False)

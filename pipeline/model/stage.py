@@ -17,7 +17,7 @@ from pipeline.errors.sources import ErrorSources
 from pipeline.model.budget import METRICS, ErrorBudget
 from pipeline.model.covariance import CovarianceResult, StepModel, propagate, step_model
 from pipeline.model.error_model import Kinematics
-from pipeline.spine import Record
+from pipeline.record import Record
 
 
 @dataclass(frozen=True, eq=False)
