@@ -8,5 +8,5 @@
 
 Every number shown that comes from ``metrics.json`` is formatted by :func:`reports.fmt.fmt`
 (the one formatting function) and carries its key (``title`` attribute) so it can be traced.
-Optional dependencies: matplotlib, jinja2, weasyprint (``pip install .[report]``).
+Dependencies: matplotlib, jinja2, typst (the PDF compiler ships in typst's wheel).
 """

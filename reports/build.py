@@ -17,14 +17,16 @@ from reports.render import css, environment, report_versions, require, utc_now, 
 
 @dataclass(frozen=True, eq=False)
 class Report:
-    """A rendered report: ``html`` text, ``figures`` (in order), ``numbers`` (every
-    :class:`~reports.numbers.Num` shown, in order), ``sections`` (id -> present), ``timings_s``."""
+    """A rendered report: ``html`` text, ``typst`` (the print rendering's source), ``figures`` (in
+    order), ``numbers`` (every :class:`~reports.numbers.Num` shown in both, in order),
+    ``appendix_numbers`` (those the HTML alone lists), ``sections`` (id -> present), ``timings_s``."""
 
     html: str
-    print_html: str
+    typst: str
     figures: tuple
     numbers: tuple
     sections: dict
+    appendix_numbers: tuple = ()
     timings_s: dict = field(default_factory=dict)
 
 
@@ -36,7 +38,7 @@ def render_run(run) -> Report:
     from reports import sections as S
     from reports.numbers import Ledger
 
-    led = Ledger()
+    led, appendix = Ledger(), Ledger()
     tm = {}
     t0 = time.perf_counter()
     figures = figure_groups.render(run)
@@ -44,9 +46,9 @@ def render_run(run) -> Report:
     head = S.headline(run, led)
     scen = S.scenario_section(run, led)
     fl = S.flight_section(run, led, figures["flight"])
-    er = S.errors_section(run, led, figures["errors"])
+    er = S.errors_section(run, led, figures["errors"], appendix)
     bu = S.budget_section(run, led, figures["budget"])
-    ch = S.checks_section(run, led, figures["checks"])
+    ch = S.checks_section(run, led, figures["checks"], appendix)
     notes = S.model_notes(run)
     prov = S.provenance(run, led, report_versions())
     figures = [*fl["figures"], *er["figures"], *bu["figures"], *ch["figures"]]
@@ -65,11 +67,15 @@ def render_run(run) -> Report:
     ctx = dict(version=__version__, css=css(), s=scen, f=fl, e=er, b=bu, c=ch, n=notes, prov=prov,
                headline=head, absent=run.absent, toc=toc, fignum=fignum, imu_grade=imu_grade,
                built_utc=utc_now(), metrics_sha256=run.metrics_sha256 or "n/a")
-    html = template.render(**ctx, print_mode=False)
-    print_html = template.render(**ctx, print_mode=True)
+    html = template.render(**ctx)
     tm["html"] = time.perf_counter() - t2
-    return Report(html=html, print_html=print_html, figures=tuple(figures), numbers=tuple(led.items),
-                  sections=sections, timings_s=tm)
+    from reports.typst_pdf import environment as typst_environment
+
+    run_dir = next((r["value"] for r in prov["rows"] if r["key"] == "run directory"), str(run.path))
+    typ = typst_environment().get_template("run.typ.j2").render(**ctx, assets="report_assets", run_dir=run_dir)
+    tm["typst_source"] = time.perf_counter() - t2 - tm["html"]
+    return Report(html=html, typst=typ, figures=tuple(figures), numbers=tuple(led.items),
+                  sections=sections, timings_s=tm, appendix_numbers=tuple(appendix.items))
 
 
 def build_run_report(run_dir, manifest: dict | None = None, out_dir=None, pdf: bool = True,
@@ -89,7 +95,7 @@ def build_run_report(run_dir, manifest: dict | None = None, out_dir=None, pdf: b
     rep = render_run(run)
     t1 = time.perf_counter()
     html_path, pdf_path = write_outputs(rep.html, rep.figures, Path(out_dir) if out_dir else run.path, pdf,
-                                        print_html=rep.print_html)
+                                        typst_source=rep.typst)
     rep.timings_s.update(load=t_load, write_pdf=time.perf_counter() - t1,
                          total=time.perf_counter() - t0)
     return (html_path, pdf_path, rep) if return_report else (html_path, pdf_path)

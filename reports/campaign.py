@@ -168,7 +168,10 @@ def build(source, out_dir: Path, pdf: bool = True, title: str | None = None):
     ctx = context(runs, out_dir.resolve() if False else out_dir, led)
     fig = matrix_figure(ctx)
     figures = [fig] if fig is not None else []
-    html = environment().get_template("campaign.html.j2").render(
-        css=css(), title=title or f"Campaign report ({len(runs)} runs)", ctx=ctx, figures=figures,
-        fignum={f.key: i + 1 for i, f in enumerate(figures)}, built_utc=utc_now(), n_runs=len(runs))
-    return write_outputs(html, figures, out_dir, pdf=pdf, stem="campaign_report")
+    from reports.typst_pdf import environment as typst_environment
+
+    data = dict(title=title or f"Campaign report ({len(runs)} runs)", ctx=ctx, figures=figures,
+                fignum={f.key: i + 1 for i, f in enumerate(figures)}, built_utc=utc_now(), n_runs=len(runs))
+    html = environment().get_template("campaign.html.j2").render(css=css(), **data)
+    typ = typst_environment().get_template("campaign.typ.j2").render(assets="campaign_report_assets", **data)
+    return write_outputs(html, figures, out_dir, pdf=pdf, stem="campaign_report", typst_source=typ)

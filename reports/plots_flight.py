@@ -48,10 +48,16 @@ def _seg_color(kind: str, table: dict, fallback_index: int) -> str:
 
 
 def shade_segments(ax, traj, spans) -> None:
+    """One full-height band per segment, in its type's colour: a single collection (one artist
+    however many segments the flight has)."""
+    from matplotlib.collections import PolyCollection
+
     t = traj.t_s
-    for i, (kind, s, e) in enumerate(spans):
-        t1 = t[min(e, len(t) - 1)]
-        ax.axvspan(t[s], t1, color=_seg_color(kind, SEGMENT_COLORS, i), lw=0, zorder=0)
+    verts = [[(t[s], 0.0), (t[s], 1.0), (t[min(e, len(t) - 1)], 1.0), (t[min(e, len(t) - 1)], 0.0)]
+             for kind, s, e in spans]
+    colors = [_seg_color(kind, SEGMENT_COLORS, i) for i, (kind, _, _) in enumerate(spans)]
+    ax.add_collection(PolyCollection(verts, facecolors=colors, edgecolors="none", linewidths=0, zorder=0,
+                                     transform=ax.get_xaxis_transform()), autolim=False)
 
 
 def _legend_handles(spans, table):

@@ -1,5 +1,5 @@
-"""What the run and campaign reports share: templates, CSS, versions, and writing the HTML,
-its figures and the PDF (WeasyPrint) atomically."""
+"""What the run and campaign reports share: templates, CSS, versions, and writing the HTML, its
+figures and the PDF (Typst: :mod:`reports.typst_pdf`) atomically."""
 from __future__ import annotations
 
 import datetime as _dt
@@ -16,13 +16,13 @@ def require(module: str):
     try:
         return __import__(module)
     except ImportError:
-        raise UserError(f"the report needs the Python package {module!r}: pip install 'ins-error-pipeline[report]'",
-                        "inspipe report") from None
+        raise UserError(f"the report needs the Python package {module!r}, which is not installed: "
+                        f"pip install ins-error-pipeline (it is a dependency)", "inspipe report") from None
 
 
 def report_versions() -> dict:
     out = {}
-    for mod in ("matplotlib", "jinja2", "weasyprint"):
+    for mod in ("matplotlib", "jinja2", "typst"):
         try:
             out[mod] = __import__(mod).__version__
         except Exception:  # noqa: BLE001 - absent, or present without its system libraries (OSError)
@@ -46,31 +46,10 @@ def utc_now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S")
 
 
-def weasy_html(html: str):
-    """A WeasyPrint document source for a self-contained HTML string (no network: only data:
-    URIs are served)."""
-    weasyprint = require("weasyprint")
-    from weasyprint import urls
-
-    if hasattr(urls, "URLFetcher"):  # WeasyPrint >= 68
-        fetcher = urls.URLFetcher(allowed_protocols={"data"}, fail_on_errors=True)
-    else:  # older: a function; only data: URIs are served
-        def fetcher(url, *a, **k):
-            if not url.startswith("data:"):
-                raise ValueError(f"report must be self-contained; refused to fetch {url}")
-            return urls.default_url_fetcher(url, *a, **k)
-    return weasyprint.HTML(string=html, url_fetcher=fetcher)
-
-
-def html_to_pdf(html: str) -> bytes:
-    """The PDF of a self-contained HTML string, as one document (WeasyPrint)."""
-    return weasy_html(html).write_pdf()
-
-
 def write_outputs(html: str, figures, out_dir: Path, pdf: bool = True, stem: str = "report",
-                  print_html: str | None = None) -> tuple[Path, Path | None]:
-    """Write ``<stem>.html``, the figures' PNGs and (``pdf``) ``<stem>.pdf``, laid out from
-    ``print_html`` (the print rendering of a run report) or from ``html``."""
+                  typst_source: str | None = None) -> tuple[Path, Path | None]:
+    """Write ``<stem>.html``, the figures' PNGs (``<stem>_assets/``) and, with ``pdf``,
+    ``<stem>.pdf`` compiled from ``typst_source`` (which refers to those PNGs)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     assets = out_dir / f"{stem}_assets"
     assets.mkdir(exist_ok=True)
@@ -83,7 +62,11 @@ def write_outputs(html: str, figures, out_dir: Path, pdf: bool = True, stem: str
     html_path = atomic_write_text(out_dir / f"{stem}.html", html)
     pdf_path = None
     if pdf:
-        pdf_path = atomic_write_bytes(out_dir / f"{stem}.pdf", html_to_pdf(print_html or html))
+        from reports.typst_pdf import compile_pdf
+
+        if typst_source is None:
+            raise ValueError("a PDF needs its Typst source")
+        pdf_path = atomic_write_bytes(out_dir / f"{stem}.pdf", compile_pdf(typst_source, out_dir))
     else:  # a report.pdf of an earlier build would no longer match the HTML
         (out_dir / f"{stem}.pdf").unlink(missing_ok=True)
     return html_path, pdf_path

@@ -168,8 +168,10 @@ def flight_section(run, led: Ledger, figs: list) -> dict:
             "segment_filled": [], "figures": figs, "missing": _absent_for(run, "truth.npz")}
 
 
-def errors_section(run, led: Ledger, figs: list) -> dict:
-    """Covariance tables and the error figures ``figs`` (:func:`reports.figure_groups.errors`)."""
+def errors_section(run, led: Ledger, figs: list, appendix: Ledger | None = None) -> dict:
+    """Covariance tables and the error figures ``figs`` (:func:`reports.figure_groups.errors`).
+    The key-by-key covariance tables are listed in the HTML only (their numbers go to
+    ``appendix``)."""
     cov, m = run.cov, run.metrics
     if cov is not None and ("sigma_h_m" in cov or "cep_m" in cov):
         k, _ = first(m, *DRIFT_KEYS)
@@ -177,7 +179,8 @@ def errors_section(run, led: Ledger, figs: list) -> dict:
             led.metric(m, k)
     tables = None
     if isinstance(m.get("covariance"), dict):
-        tables = structured(led, {k: v for k, v in m["covariance"].items() if k != "model"}, "covariance")
+        tables = structured(appendix if appendix is not None else led,
+                            {k: v for k, v in m["covariance"].items() if k != "model"}, "covariance")
     return {"present": bool(figs or tables), "figures": figs, "tables": tables,
             "missing": _absent_for(run, "covariance.npz", "montecarlo.npz", "metrics.json: covariance")}
 
@@ -235,10 +238,12 @@ def budget_section(run, led: Ledger, figs: list) -> dict:
             "figures": figs, "missing": _absent_for(run, "metrics.json: budget")}
 
 
-def checks_section(run, led: Ledger, figs: list) -> dict:
-    """Checks table, their groups of figures, and the consistency figure ``figs``
-    (:func:`reports.figure_groups.checks`)."""
+def checks_section(run, led: Ledger, figs: list, appendix: Ledger | None = None) -> dict:
+    """Checks table, the Monte Carlo σ-ratio table, the consistency figure ``figs``
+    (:func:`reports.figure_groups.checks`), and the figures behind each check, key by key
+    (listed in the HTML only: their numbers go to ``appendix``)."""
     m = run.metrics
+    appendix = appendix if appendix is not None else led
     checks = []
     for i, c in enumerate(m.get("checks") or []):
         if not isinstance(c, dict):
@@ -252,8 +257,28 @@ def checks_section(run, led: Ledger, figs: list) -> dict:
     for key, title in (("closure", "Closure with an ideal IMU"), ("linear_vs_nonlinear", "Linear vs nonlinear"),
                        ("montecarlo", "Monte Carlo consistency")):
         if isinstance(m.get(key), dict):
-            groups.append({"title": title, "tables": structured(led, m[key], key)})
+            groups.append({"title": title, "tables": structured(appendix, m[key], key)})
+    ratio_cols, ratio_rows, bounds = [], [], None
+    mc = m.get("montecarlo")
+    if isinstance(mc, dict):
+        mechs = [k for k, v in mc.items() if isinstance(v, dict) and isinstance(get(v, "consistency.sigma_ratio"), dict)]
+        states = list(dict.fromkeys(st for k in mechs for st in mc[k]["consistency"]["sigma_ratio"]))
+        for k in mechs:
+            ratio_cols += [f"{k} min", f"{k} max"]
+            rb = get(mc[k], "consistency.ratio_bounds")
+            if bounds is None and isinstance(rb, list) and len(rb) == 2:
+                bounds = [led.add(rb[0], f"metrics.json: montecarlo.{k}.consistency.ratio_bounds[0]"),
+                          led.add(rb[1], f"metrics.json: montecarlo.{k}.consistency.ratio_bounds[1]")]
+        for st in states:
+            cells = []
+            for k in mechs:
+                for e in ("min", "max"):
+                    v = get(mc[k], f"consistency.sigma_ratio.{st}.{e}")
+                    cells.append(led.add(v, f"metrics.json: montecarlo.{k}.consistency.sigma_ratio.{st}.{e}")
+                                 if v is not None else None)
+            ratio_rows.append({"state": st, "cells": cells})
     return {"present": bool(checks or groups or figs), "checks": checks, "groups": groups, "figures": figs,
+            "ratio_columns": ratio_cols, "ratio_rows": ratio_rows, "ratio_bounds": bounds,
             "missing": _absent_for(run, "metrics.json: checks", "metrics.json: closure",
                                    "metrics.json: linear_vs_nonlinear", "metrics.json: montecarlo",
                                    "montecarlo.npz")}

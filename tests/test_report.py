@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip("matplotlib")
-pytest.importorskip("weasyprint")
+pytest.importorskip("typst")
 pypdf = pytest.importorskip("pypdf")
 
 from pipeline.usererror import UserError  # noqa: E402
@@ -124,6 +124,11 @@ def test_every_metrics_number_shown_is_the_formatted_metrics_value(full_run, ful
         assert _squash(n.text) in flat, f"{key}: {n.text} not in the PDF"
         traced += 1
     assert traced >= 40  # flight, segments, covariance, budget, checks, Monte Carlo figures
+    # the key-by-key listings of the HTML only: there, each exactly as metrics.json rounds it
+    html_text = _squash(full_report[0].read_text(encoding="utf-8"))
+    assert len(rep.appendix_numbers) > 50
+    for n in rep.appendix_numbers:
+        assert fmt(n.value) == n.text and _squash(n.text) in html_text, n.source
 
 
 def test_fmt_rounds_to_four_significant_digits_without_surprises():
@@ -178,10 +183,18 @@ def test_figure_and_page_counts(full_report, truth_report):
         assert len(rep.figures) == n_fig
         assert text.count("<img ") == n_fig == text.count("<figcaption>")
         assert len({f.key for f in rep.figures}) == n_fig
-        pages = len(pypdf.PdfReader(pdf_path).pages)
-        # summary page + one page at least per major section; at most one more page per figure
-        # and one per section for tables that run over
-        assert 1 + MAJOR_SECTIONS <= pages <= 1 + 2 * MAJOR_SECTIONS + n_fig, pages
+        reader = pypdf.PdfReader(pdf_path)
+        pages = len(reader.pages)
+        # the summary page, then the sections sharing pages: at most 12 pages for a canned flight
+        assert 2 <= pages <= 12, pages
+        # every page says where it is in the whole ("page N of M": one document, not parts)
+        for i, page in enumerate(reader.pages):
+            assert f"page {i + 1} of {pages}" in page.extract_text(), i
+        # the summary and the major sections are the PDF's bookmarks, in order
+        titles = [o.title for o in reader.outline if not isinstance(o, list)]
+        assert [t for t in titles if t[0].isdigit()] == [
+            "1 Scenario", "2 Flight", "3 Model notes", "4 Navigation errors", "5 Error budget",
+            "6 Model checks", "7 Provenance"][:MAJOR_SECTIONS], titles
         assert all(rep.sections[k] for k in ("scenario", "flight", "notes", "provenance"))
 
 

@@ -1,0 +1,69 @@
+"""The PDF of a report: its print rendering as Typst source, compiled by Typst (PyPI ``typst``:
+the compiler ships in the wheel, no system library needed).
+
+Chosen by measurement (``benchmarks/RESULTS.md``): on the 30-min f16 report (8 figures, ~16
+pages) WeasyPrint's layout and PDF writing took 2.8 CPU-s, Typst 0.15 s.  Every dynamic text goes
+into the source as a Typst string literal (:func:`q`), so nothing a run holds is read as markup.
+Figures are the PNGs the report writes into its assets directory, referenced relative to the
+output directory (the Typst root).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from reports.render import TEMPLATES
+
+FONTS = ("DejaVu Sans", "Libertinus Serif")  # the second ships inside Typst: a fallback everywhere
+
+
+def q(value) -> str:
+    """A Typst string literal of ``value`` (``str()`` of it): backslash, quote and control
+    characters escaped."""
+    out = []
+    for ch in str(value):
+        if ch == "\\":
+            out.append("\\\\")
+        elif ch == '"':
+            out.append('\\"')
+        elif ch == "\n":
+            out.append("\\n")
+        elif ch == "\t":
+            out.append("\\t")
+        elif not ch.isprintable():
+            out.append(f"\\u{{{ord(ch):x}}}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
+def plain(html_text) -> str:
+    """Text of an HTML fragment (tags dropped, entities decoded): for content the HTML side
+    renders from Markdown (the errata)."""
+    import html
+    import re
+
+    return html.unescape(re.sub(r"<[^>]+>", "", str(html_text)))
+
+
+def environment():
+    """Jinja environment of the ``*.typ.j2`` templates (no HTML escaping: :func:`q` escapes)."""
+    from reports.render import require
+
+    jinja2 = require("jinja2")
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)), autoescape=False,
+                             trim_blocks=True, lstrip_blocks=True, undefined=jinja2.StrictUndefined)
+    env.filters["q"] = q
+    env.filters["plain"] = plain
+    return env
+
+
+def compile_pdf(source: str, root: Path) -> bytes:
+    """The PDF of Typst ``source``, images resolved under ``root``.  A compile error is a bug of
+    ours (the templates), raised as RuntimeError with Typst's message."""
+    from reports.render import require
+
+    typst = require("typst")
+    try:
+        return typst.compile(source.encode("utf-8"), root=str(root))
+    except Exception as exc:  # noqa: BLE001 - typst raises its own TypstError
+        raise RuntimeError(f"Typst could not compile the report: {exc}") from exc
