@@ -46,6 +46,16 @@ def utc_now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S")
 
 
+def compile_pdf(source: str, root: Path) -> bytes:
+    """The PDF of Typst ``source``, images resolved under ``root``.  A compile error is a bug of
+    ours (the templates), raised as RuntimeError with Typst's message."""
+    typst = require("typst")
+    try:
+        return typst.compile(source.encode("utf-8"), root=str(root))
+    except Exception as exc:  # noqa: BLE001 - typst raises its own TypstError
+        raise RuntimeError(f"Typst could not compile the report: {exc}") from exc
+
+
 def write_outputs(html: str, figures, out_dir: Path, pdf: bool = True, stem: str = "report",
                   typst_source: str | None = None) -> tuple[Path, Path | None]:
     """Write ``<stem>.html``, the figures' PNGs (``<stem>_assets/``) and, with ``pdf``,
@@ -62,8 +72,6 @@ def write_outputs(html: str, figures, out_dir: Path, pdf: bool = True, stem: str
     html_path = atomic_write_text(out_dir / f"{stem}.html", html)
     pdf_path = None
     if pdf:
-        from reports.typst_pdf import compile_pdf
-
         if typst_source is None:
             raise ValueError("a PDF needs its Typst source")
         pdf_path = atomic_write_bytes(out_dir / f"{stem}.pdf", compile_pdf(typst_source, out_dir))

@@ -1,5 +1,6 @@
-"""The PDF of a report: its print rendering as Typst source, compiled by Typst (PyPI ``typst``:
-the compiler ships in the wheel, no system library needed).
+"""The print rendering of a report as Typst source (compiled to PDF by
+:func:`reports.render.compile_pdf`: PyPI ``typst``, the compiler ships in the wheel, no system
+library needed).
 
 Chosen by measurement (``benchmarks/RESULTS.md``): on the 30-min f16 report (8 figures, ~16
 pages) WeasyPrint's layout and PDF writing took 2.8 CPU-s, Typst 0.15 s.  Every dynamic text goes
@@ -8,8 +9,6 @@ Figures are the PNGs the report writes into its assets directory, referenced rel
 output directory (the Typst root).
 """
 from __future__ import annotations
-
-from pathlib import Path
 
 from reports.render import TEMPLATES
 
@@ -55,15 +54,3 @@ def environment():
     env.filters["q"] = q
     env.filters["plain"] = plain
     return env
-
-
-def compile_pdf(source: str, root: Path) -> bytes:
-    """The PDF of Typst ``source``, images resolved under ``root``.  A compile error is a bug of
-    ours (the templates), raised as RuntimeError with Typst's message."""
-    from reports.render import require
-
-    typst = require("typst")
-    try:
-        return typst.compile(source.encode("utf-8"), root=str(root))
-    except Exception as exc:  # noqa: BLE001 - typst raises its own TypstError
-        raise RuntimeError(f"Typst could not compile the report: {exc}") from exc
