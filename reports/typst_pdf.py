@@ -12,8 +12,6 @@ from __future__ import annotations
 
 from reports.render import TEMPLATES
 
-FONTS = ("DejaVu Sans", "Libertinus Serif")  # the second ships inside Typst: a fallback everywhere
-
 
 def q(value) -> str:
     """A Typst string literal of ``value`` (``str()`` of it): backslash, quote and control
