@@ -13,6 +13,7 @@ Sections are imported explicitly here (no registration by import side effect).
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 from pipeline import scenario as scenario_mod
@@ -63,6 +64,8 @@ def resolve(scn: Scenario) -> RunConfig:
     sources = imu_grades.parse_imu_section(scn.section("imu"), where("imu"))
     analysis = parse_analysis_section(scn.section("analysis"), where("analysis"))
     ins = parse_ins_section(scn.section("ins"), where("ins"), analysis)
+    if ins.imu_rate_hz == 0:  # "the truth's rate", stated as the rate it is
+        ins = dataclasses.replace(ins, imu_rate_hz=float(scn.sample_rate_hz))
     outputs = parse_outputs_section(scn.section("outputs"), where("outputs"))
     _check_combinations(scn, ins, where)
     return RunConfig(scn, sources, analysis, ins, outputs)

@@ -2,6 +2,12 @@
 
 A run directory is complete only when ``run.json`` (the manifest) exists; it is removed when a run
 starts and written after every artifact is in place, so an interrupted run never looks complete.
+
+Writing into an existing directory: a run directory of ours (it has ``run.json``, or the
+``scenario.toml`` every run writes first) is overwritten — the files its manifest lists, and
+any file a run can write, are removed first, so nothing of the earlier run survives next to the
+new one; any other non-empty directory is refused (a UserError: exit 2), so a mistyped ``-o``
+never mixes a run into someone's files.
 """
 from __future__ import annotations
 
@@ -57,9 +63,27 @@ class RunDir:
             self.path.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise UserError(f"cannot create the output directory ({exc.strerror})", str(self.path)) from None
+        old = [p.name for p in self.path.iterdir()]
+        if old and not is_ours(self.path):
+            raise UserError(f"exists, is not empty and is not a run directory (no {MANIFEST} or scenario.toml): "
+                            "choose another -o/--output, or empty it", str(self.path))
+        listed = []
+        if (self.path / MANIFEST).is_file():
+            try:
+                listed = list(json.loads((self.path / MANIFEST).read_text(encoding="utf-8")).get("artifacts", []))
+            except (ValueError, OSError, AttributeError):
+                listed = []
         (self.path / MANIFEST).unlink(missing_ok=True)
-        for stale in self.path.glob(".*.tmp*"):  # temporaries of an interrupted earlier run
-            stale.unlink(missing_ok=True)
+        for name in {*listed, *old}:
+            p = self.path / str(name)
+            if p.parent != self.path or not (name in listed or _run_file(p.name)):
+                continue  # only what a run writes, at the top of the directory
+            if p.is_dir() and p.name.endswith("_assets"):
+                for f in p.iterdir():
+                    f.unlink(missing_ok=True)
+                p.rmdir()
+            elif p.is_file():
+                p.unlink(missing_ok=True)
         return self
 
     def file(self, name: str) -> Path:
@@ -70,6 +94,21 @@ class RunDir:
         if missing:
             raise RuntimeError(f"artifacts missing at finish: {missing}")
         return atomic_write_json(self.path / MANIFEST, manifest)
+
+
+_RUN_FILES = {"scenario.toml", "metrics.json", "truth.csv", "flight.tlog", "flight.mcap", "foxglove_layout.json",
+              "report.html", "report.pdf", "report_assets", MANIFEST}
+
+
+def _run_file(name: str) -> bool:
+    """A file name a run writes: its artifacts (every ``.npz``), and temporaries ``.name.tmp*``."""
+    return name in _RUN_FILES or name.endswith(".npz") or (name.startswith(".") and ".tmp" in name)
+
+
+def is_ours(path: str | os.PathLike) -> bool:
+    """A run directory of ours, complete or interrupted."""
+    p = Path(path)
+    return (p / MANIFEST).is_file() or (p / "scenario.toml").is_file()
 
 
 def is_complete(path: str | os.PathLike) -> bool:

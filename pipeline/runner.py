@@ -158,8 +158,13 @@ def _report(st: RunState, manifest: dict, quiet: bool) -> None:
     t0 = time.perf_counter()
     bar = Progress("report", None, enabled=not quiet)
     pdf = st.cfg.outputs.pdf
-    build_run_report(st.rd.path, manifest={**manifest, "stages": {**st.stages, "report": "done"}}, pdf=pdf)
+    _, pdf_path, rep = build_run_report(st.rd.path, manifest={**manifest, "stages": {**st.stages, "report": "done"}},
+                                        pdf=pdf, return_report=True)
     st.stages["report"] = "done"
+    if "pdf" in rep.notes:  # degrade, do not fail: the HTML report is there
+        st.stages["report"] = f"done (HTML only: {rep.notes['pdf']})"
+        sys.stderr.write(f"inspipe run: warning: report.pdf not written: {rep.notes['pdf']}\n")
+        pdf = False
     st.timings_s["report"] = time.perf_counter() - t0
     for name in ("report.html", "report.pdf" if pdf else None, "report_assets"):
         if name and st.rd.file(name).exists():

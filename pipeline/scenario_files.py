@@ -24,5 +24,10 @@ def resolve_scenario(arg: str) -> scenario.Scenario:
     candidate = bundled_dir() / (arg if arg.endswith(".toml") else arg + ".toml")
     if candidate.is_file():
         return scenario.load(candidate)
-    raise UserError(f"no such scenario file, and no bundled scenario of that name (bundled: "
-                    f"{', '.join(bundled_names())})", arg)
+    import difflib
+
+    names = bundled_names()
+    hint = difflib.get_close_matches(Path(arg).stem, names, n=1, cutoff=0.6)
+    extra = f" (did you mean '{hint[0]}'?)" if hint else ""
+    raise UserError(f"no such scenario file, and no bundled scenario of that name{extra}; bundled: "
+                    f"{', '.join(names)}", arg)

@@ -12,7 +12,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from reports.render import css, environment, report_versions, require, utc_now, write_outputs
+from reports.render import css, environment, pdf_unavailable, report_versions, require, utc_now, write_outputs
 
 
 @dataclass(frozen=True, eq=False)
@@ -27,6 +27,7 @@ class Report:
     numbers: tuple
     sections: dict
     appendix_numbers: tuple = ()
+    notes: dict = field(default_factory=dict)  # e.g. "pdf": why no PDF was written
     timings_s: dict = field(default_factory=dict)
 
 
@@ -93,6 +94,11 @@ def build_run_report(run_dir, manifest: dict | None = None, out_dir=None, pdf: b
     run = load_run(run_dir, manifest)
     t_load = time.perf_counter() - t0
     rep = render_run(run)
+    if pdf:
+        why = pdf_unavailable()
+        if why:  # the HTML report is still written; the caller says why there is no PDF
+            pdf = False
+            rep.notes["pdf"] = why
     t1 = time.perf_counter()
     html_path, pdf_path = write_outputs(rep.html, rep.figures, Path(out_dir) if out_dir else run.path, pdf,
                                         typst_source=rep.typst)

@@ -174,4 +174,7 @@ def build(source, out_dir: Path, pdf: bool = True, title: str | None = None):
                 fignum={f.key: i + 1 for i, f in enumerate(figures)}, built_utc=utc_now(), n_runs=len(runs))
     html = environment().get_template("campaign.html.j2").render(css=css(), **data)
     typ = typst_environment().get_template("campaign.typ.j2").render(assets="campaign_report_assets", **data)
-    return write_outputs(html, figures, out_dir, pdf=pdf, stem="campaign_report", typst_source=typ)
+    from reports.render import pdf_unavailable
+
+    return write_outputs(html, figures, out_dir, pdf=pdf and pdf_unavailable() is None, stem="campaign_report",
+                         typst_source=typ)

@@ -20,6 +20,16 @@ def require(module: str):
                         f"pip install ins-error-pipeline (it is a dependency)", "inspipe report") from None
 
 
+def pdf_unavailable() -> str | None:
+    """Why no PDF can be made here (None: it can): the Typst compiler's package is missing or
+    does not load on this machine."""
+    try:
+        import typst  # noqa: F401
+    except Exception as exc:  # noqa: BLE001 - ImportError, or a wheel that does not load (OSError)
+        return f"the PDF needs the Python package 'typst' ({type(exc).__name__}: {exc}); pip install typst"
+    return None
+
+
 def report_versions() -> dict:
     out = {}
     for mod in ("matplotlib", "jinja2", "typst"):

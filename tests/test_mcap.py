@@ -137,11 +137,28 @@ def test_layout_names_the_topics_written(f16):
     assert paths and all(p.split(".")[0] in topics for p in paths)
     for k in b.errors.values:
         assert f"/error/state.{k}" in paths
-    assert layout["configById"]["Map!truth"]["followTopic"] in topics
+    assert layout["configById"]["map!truth"]["followTopic"] in topics
 
     def leaves(node):
         return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
     assert sorted(leaves(layout["layout"])) == sorted(layout["configById"])
+
+
+#: the built-in panel types Lichtblick registers (packages/suite-base/src/panels/index.ts, the
+#: ``type`` of each entry; Foxglove Studio, which Lichtblick forked, uses the same names):
+#: a layout's ``Type!id`` must use one of them, case-sensitively, or the app shows "Unknown panel".
+REGISTERED_PANEL_TYPES = {"3D", "DiagnosticStatusPanel", "DiagnosticSummary", "Image", "Indicator", "Gauge",
+                          "Teleop", "map", "Plot", "PieChart", "Publish", "CallService", "RawMessages", "RosOut",
+                          "StateTransitions", "Table", "TopicGraph", "SourceInfo", "GlobalVariableSliderPanel",
+                          "NodePlayground", "Tab", "PlaybackPerformance"}
+
+
+def test_layout_panel_types_are_the_ones_the_apps_register(f16):
+    _, out, _ = f16
+    layout = json.loads((out / LAYOUT_NAME).read_text())
+    types = {pid.split("!", 1)[0] for pid in layout["configById"]}
+    assert types <= REGISTERED_PANEL_TYPES, types - REGISTERED_PANEL_TYPES
+    assert "map" in types  # the map panel is lower case (was "Map": unknown panel type)
 
 
 def test_export_command_on_a_run_dir(tmp_path, cli):

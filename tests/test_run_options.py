@@ -76,3 +76,38 @@ def test_stage_timings_and_skips_are_recorded(scn, tmp_path, cli):
     assert set(man["timings_s"]) == {"truth", "covariance", "montecarlo"}
     assert all(v > 0 for v in man["timings_s"].values())
     assert not (out / "budget.npz").exists() and not (out / "flight.tlog").exists()
+
+
+def test_without_the_pdf_compiler_the_run_writes_the_html_report_and_says_why(scn, tmp_path, cli, monkeypatch):
+    """A machine where the PDF engine does not load (simulated: a ``typst`` module that fails
+    to import ahead of the real one): exit 0, report.html written, no report.pdf, one warning
+    line naming the package, run.json saying why."""
+    fake = tmp_path / "fake_site"
+    fake.mkdir()
+    (fake / "typst.py").write_text('raise ImportError("simulated: typst wheel missing on this machine")\n')
+    monkeypatch.setenv("PYTHONPATH", str(fake))  # conftest.run_cli puts the repo ahead of it
+    out = tmp_path / "run"
+    r = cli("run", str(scn), "-o", str(out), "-q")
+    assert r.returncode == 0, r.stderr
+    warn = [ln for ln in r.stderr.splitlines() if "warning" in ln]
+    assert len(warn) == 1 and "typst" in warn[0] and "Traceback" not in r.stderr, r.stderr
+    assert (out / "report.html").is_file() and not (out / "report.pdf").exists()
+    man = json.loads((out / "run.json").read_text())
+    assert man["stages"]["report"].startswith("done (HTML only:") and "typst" in man["stages"]["report"]
+    assert "report.pdf" not in man["artifacts"]
+
+
+def test_rerun_replaces_a_run_and_refuses_a_foreign_directory(scn, tmp_path, cli):
+    out = tmp_path / "run"
+    assert cli("run", str(scn), "-o", str(out), "-q", "--set", "outputs.tlog=true").returncode == 0
+    assert (out / "flight.tlog").is_file()
+    # again, without the tlog: nothing of the earlier run survives beside the new one
+    assert cli("run", str(scn), "-o", str(out), "-q").returncode == 0
+    assert not (out / "flight.tlog").exists()
+    assert set(json.loads((out / "run.json").read_text())["artifacts"]) >= {"metrics.json", "truth.npz"}
+    foreign = tmp_path / "mine"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("my notes")
+    r = cli("run", str(scn), "-o", str(foreign), "-q")
+    assert r.returncode == 2 and "not a run directory" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert sorted(p.name for p in foreign.iterdir()) == ["notes.txt"]

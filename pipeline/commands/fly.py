@@ -4,8 +4,13 @@ from __future__ import annotations
 
 def add_scenario_arguments(p, what: str) -> None:
     """The arguments ``fly`` and ``run`` share."""
-    p.add_argument("scenario", help="scenario .toml file (or the name of a bundled one)")
-    p.add_argument("-o", "--output", default=None, help=f"{what} directory (default: runs/<scenario name>)")
+    from pipeline.scenario_files import bundled_names
+
+    p.add_argument("scenario", help="scenario .toml file, or the name of a bundled one: "
+                                    + ", ".join(bundled_names()))
+    p.add_argument("-o", "--output", default=None,
+                   help=f"{what} directory (default: runs/<scenario name>); an earlier run there is replaced, "
+                        "a non-empty directory that is not a run is refused")
     p.add_argument("--csv", action="store_true", help="also write truth.csv with the documented columns")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress display")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",

@@ -57,14 +57,15 @@ def register(sub) -> None:
     p.add_argument("--attitude-deg", type=float, nargs=3, default=[0.0, 0.0, 0.0],
                    metavar=("ROLL", "PITCH", "YAW"), help="body attitude for --mechanization strapdown, deg")
     p.add_argument("--states", type=int, choices=(8, 9), default=8, help="8 (paper) or 9 (+ height error)")
-    p.add_argument("--mechanization", choices=MECHANIZATIONS, default="platform")
+    p.add_argument("--mechanization", choices=MECHANIZATIONS, default="strapdown",
+                   help="default strapdown, as [analysis] mechanization of a scenario")
     p.add_argument("--earth-model", choices=EARTH_MODELS, default="wgs84")
     p.add_argument("--baro-tau-s", type=float, default=0.0, help="baro-loop time constant (9 states), s")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=main)
 
 
-def model_json(lat_deg, alt_m, v_ned, a_ned, attitude_deg=(0, 0, 0), states=8, mechanization="platform",
+def model_json(lat_deg, alt_m, v_ned, a_ned, attitude_deg=(0, 0, 0), states=8, mechanization="strapdown",
                earth_model="wgs84", baro_tau_s=0.0) -> dict:
     """The JSON document printed by ``inspipe model --json``."""
     vals = [lat_deg, alt_m, *v_ned, *a_ned, *attitude_deg, baro_tau_s]

@@ -30,6 +30,10 @@ def run(args) -> int:
         raise UserError("-o/--output with several run directories: use --campaign, or one run at a time",
                         "inspipe report")
     for d in args.run_dir:
-        html, pdf = build_run_report(Path(d), out_dir=args.output, pdf=not args.no_pdf)
+        html, pdf, rep = build_run_report(Path(d), out_dir=args.output, pdf=not args.no_pdf, return_report=True)
+        if "pdf" in rep.notes:
+            import sys
+
+            sys.stderr.write(f"inspipe report: warning: no PDF: {rep.notes['pdf']}\n")
         print(f"report: {html}" + (f", {pdf}" if pdf else ""))
     return 0

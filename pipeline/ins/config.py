@@ -39,7 +39,8 @@ DEFAULT_BARO_TAU_S = 100.0
 INS_FIELDS = {
     "mechanization": Field(str, Derived("[analysis] mechanization"), choices=("platform", "strapdown", "both"),
                            doc="replica mechanization(s)"),
-    "imu_rate_hz": Field(float, 0.0, 0.0, 10000.0, doc="IMU rate, Hz; divides the truth rate (0 = truth rate)"),
+    "imu_rate_hz": Field(float, 0.0, 0.0, 10000.0,
+                         doc="IMU rate, Hz; divides the truth sample rate (0 = the truth sample rate)"),
     "vertical": Field(str, Derived("from [analysis]: 8 states → external, 9 → free, 9 with baro_tau_s → baro"),
                       choices=("free", "baro", "external"),
                       doc="vertical channel: free inertial, baro-aided, altitude from outside (8-state)"),

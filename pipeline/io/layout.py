@@ -33,7 +33,7 @@ def layout_dict(bundle: ExportBundle) -> dict:
     err_keys = list(bundle.errors.values) if bundle.errors is not None else []
     sig_keys = list(bundle.sigma.values) if bundle.sigma is not None else []
     config = {
-        "Map!truth": {"center": None, "disabledTopics": [], "followTopic": "/truth/fix",
+        "map!truth": {"center": None, "disabledTopics": [], "followTopic": "/truth/fix",
                       "layer": "map", "topicColors": {"/truth/fix": _COLORS[0],
                                                       **{f"/ins/{n}/fix": _COLORS[1 + i]
                                                          for i, n in enumerate(ins)}},
@@ -60,7 +60,7 @@ def layout_dict(bundle: ExportBundle) -> dict:
     layout = {
         "direction": "row", "splitPercentage": 40,
         "first": {"direction": "column", "splitPercentage": 60,
-                  "first": "Map!truth", "second": "3D!body"},
+                  "first": "map!truth", "second": "3D!body"},
         "second": {"direction": "column", "splitPercentage": 70,
                    "first": {"direction": "row", "splitPercentage": 50,
                              "first": {"direction": "column", "first": "Plot!errors",
