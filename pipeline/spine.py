@@ -61,6 +61,8 @@ STAGES: tuple[Stage, ...] = (
           doc="error budget: each source propagated alone"),
     Stage("montecarlo", "pipeline.ins.stage:run", needs=("truth",), uses=("covariance",),
           doc="nonlinear replicas: closure, Monte Carlo, consistency with the covariance"),
+    Stage("scorecard", "pipeline.model.standards:run", needs=("covariance",), uses=("montecarlo",),
+          doc="radial error rates against the 0.8 nmi/h CEP and AC 25-4 2 nmi/h (95 %) lines"),
     Stage("exports", "pipeline.io.stage:run", needs=("truth",), uses=("covariance", "montecarlo"),
           skip=_no_exports, doc="MAVLink tlog and MCAP"),
 )

@@ -44,6 +44,7 @@ def render_run(run) -> Report:
     t0 = time.perf_counter()
     figures = figure_groups.render(run)
     tm["figures"] = time.perf_counter() - t0
+    exe = S.executive(run, led)
     head = S.headline(run, led)
     scen = S.scenario_section(run, led)
     fl = S.flight_section(run, led, figures["flight"])
@@ -65,7 +66,7 @@ def render_run(run) -> Report:
     imu_grade = next((r["value"] for r in scen["imu"] if r["key"] == "grade"), None)
     t2 = time.perf_counter()
     template = environment().get_template("run.html.j2")
-    ctx = dict(version=__version__, css=css(), s=scen, f=fl, e=er, b=bu, c=ch, n=notes, prov=prov,
+    ctx = dict(version=__version__, css=css(), x=exe, s=scen, f=fl, e=er, b=bu, c=ch, n=notes, prov=prov,
                headline=head, absent=run.absent, toc=toc, fignum=fignum, imu_grade=imu_grade,
                built_utc=utc_now(), metrics_sha256=run.metrics_sha256 or "n/a")
     html = template.render(**ctx)

@@ -83,6 +83,65 @@ def headline(run, led: Ledger) -> list[dict]:
     return out
 
 
+def executive(run, led: Ledger) -> dict:
+    """The executive page: what flew, which IMU, the answer (drift, dominant sources) and the
+    verdicts (the standards scorecard, the model checks), every number from metrics.json."""
+    m = run.metrics
+    f = m.get("flight") or {}
+
+    def row(label, key, unit):
+        v = get(m, key)
+        return None if v is None else {"label": label, "value": led.add(v, f"metrics.json: {key}"), "unit": unit}
+
+    flown = [r for r in (
+        row("duration", "flight.duration_s", "s"),
+        row("max load factor", "flight.max_load_factor_g", "g"),
+        row("min load factor", "flight.min_load_factor_g", "g"),
+        row("max bank", "flight.max_bank_deg", "deg"),
+        row("max |V_down|", "flight.max_v_down_mps", "m/s"),
+        row("max ground speed", "flight.max_speed_mps", "m/s"),
+    ) if r]
+    answer = [r for r in (
+        row("final horizontal σ (DRMS)", "covariance.sigma_h_m.final", "m"),
+        row("final CEP (50 %)", "covariance.cep_m.final", "m"),
+        row("radial drift rate, CEP basis", "scorecard.cep_rate.rate_nmi_h", "nmi/h"),
+        row("radial error rate, 95 %", "scorecard.r95_rate.rate_nmi_h", "nmi/h"),
+        row("final vertical σ", "covariance.sigma_v_m.final", "m"),
+    ) if r]
+    contrib = get(m, "budget.metrics.sigma_h_m.contributions") or {}
+    top = sorted(((k, v) for k, v in contrib.items() if isinstance(v, dict)),
+                 key=lambda kv: -float(kv[1].get("share_final", 0.0)))[:3]
+    dominant = [{"source": k,
+                 "share": led.add(100.0 * v["share_final"],
+                                  f'100 × metrics.json: budget.metrics.sigma_h_m.contributions["{k}"].share_final'),
+                 "final": led.add(v["final"], f'metrics.json: budget.metrics.sigma_h_m.contributions["{k}"].final')}
+                for k, v in top if "share_final" in v and "final" in v]
+    verdicts = []
+    for name in ("cep_rate", "r95_rate"):
+        d = get(m, f"scorecard.{name}")
+        if isinstance(d, dict):
+            mc = [x for x in (d.get("montecarlo") or {}).values() if isinstance(x, dict)]
+            verdicts.append({
+                "what": d.get("line", name), "unit": "nmi/h",
+                "value": led.add(d["rate_nmi_h"], f"metrics.json: scorecard.{name}.rate_nmi_h"),
+                "bound": led.add(d["line_nmi_h"], f"metrics.json: scorecard.{name}.line_nmi_h"),
+                "pass": led.add(d["within_line"], f"metrics.json: scorecard.{name}.within_line"),
+                "checked": ("Monte Carlo agrees" if mc and all(x.get("consistent") for x in mc) else
+                            "Monte Carlo disagrees" if mc else "no Monte Carlo of this model")})
+    checks = m.get("checks")
+    n_checks = None
+    if isinstance(checks, list) and checks:
+        n_checks = {"passed": led.add(sum(1 for c in checks if c.get("pass") is True), "metrics.json: checks[*].pass"),
+                    "of": len(checks), "failed": [c.get("name", "") for c in checks if c.get("pass") is not True]}
+    imu = m.get("imu") or {}
+    model = get(m, "covariance.model") or {}
+    return {"present": bool(flown or answer), "flown": flown, "answer": answer, "dominant": dominant,
+            "verdicts": verdicts, "checks": n_checks, "aircraft": m.get("aircraft") or "",
+            "segments": len(f.get("segments") or []), "grade": imu.get("grade", ""),
+            "mechanization": model.get("mechanization") or imu.get("mechanization", ""),
+            "states": model.get("states", "")}
+
+
 # (group, SI unit as the runner writes it) -> (usual unit, factor SI -> usual)
 _USUAL = {
     ("gyro", "rad/s"): ("deg/h", 180 / math.pi * 3600), ("gyro", "rad/s*s^0.5"): ("deg/√h", 180 / math.pi * 60),

@@ -43,6 +43,7 @@ class MonteCarloRecord(Record):
     cov: dict
     consistency: dict
     linear_vs_nonlinear: dict
+    cov_is_run: dict  # mechanization -> its covariance is the run's covariance (same model, same sources)
 
     def metrics(self) -> dict:
         cfg = self.config
@@ -113,29 +114,29 @@ def run(cfg, inputs, out=None, progress=None) -> MonteCarloRecord:
     traj = inputs["truth"].traj
     cov_rec = inputs.get("covariance")
     imu = im.synthesize(traj, ins.imu_rate_hz, where=f"{ins.where}.imu_rate_hz")
-    runs, closure, cov, cons, lvn = {}, {}, {}, {}, {}
+    runs, closure, cov, cons, lvn, same = {}, {}, {}, {}, {}, {}
     for mech in ins.mechanizations:
         closure[mech] = M.closure(imu, mech, ins.vertical, output_interval_s=ins.output_interval_s,
                                   baro_tau_s=ins.baro_tau_s, baro_order=ins.baro_order)
         runs[mech] = mc = M.monte_carlo(imu, cfg.sources, ins, mech)
-        cov[mech] = _covariance_for(cov_rec, cfg, mech, imu)
+        cov[mech], same[mech] = _covariance_for(cov_rec, cfg, mech, imu)
         cons[mech] = M.consistency(mc, *cov[mech], ins.confidence)
         sm = cov_rec.step_model if cov_rec is not None else None
         lvn[mech] = M.linear_vs_nonlinear(imu, mech, ins, sm)
-    return MonteCarloRecord(ins, traj, imu, runs, closure, cov, cons, lvn)
+    return MonteCarloRecord(ins, traj, imu, runs, closure, cov, cons, lvn, same)
 
 
 def _covariance_for(cov_rec, cfg, mech: str, imu):
-    """(t_s, sigma) of the linear model matching the replica: the run's covariance when it is
-    that model (and no baro errors are dropped), otherwise a propagation of its own."""
+    """``((t_s, sigma), is_run)`` of the linear model matching the replica: the run's covariance
+    when it is that model (and no baro errors are dropped), otherwise a propagation of its own."""
     from pipeline.model import covariance as cv
 
     want = cfg.ins.model_config(mech)
     used = M._used_sources(cfg.sources, cfg.ins)
     if cov_rec is not None and cov_rec.result.config == want and used is cfg.sources:
-        return cov_rec.result.t_s, cov_rec.result.sigma
+        return (cov_rec.result.t_s, cov_rec.result.sigma), True
     res = cv.run(imu.truth, used, want)
-    return res.t_s, res.sigma
+    return (res.t_s, res.sigma), False
 
 
 def _first_good(mc) -> np.ndarray:

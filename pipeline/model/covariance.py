@@ -474,14 +474,23 @@ def _propagate_structured(A, B, d, Qn, q, dt, bound, P0):
 # ----------------------------------------------------------------------------- results
 def cep(P_NE: np.ndarray, iters: int = 36, nodes: int = 40) -> np.ndarray:
     """Circular error probable (m) of zero-mean Gaussian horizontal errors with covariance
-    ``P_NE (..., 2, 2)`` (m²): the radius holding 50 %.
+    ``P_NE (..., 2, 2)`` (m²): the radius holding 50 % (:func:`radial_quantile`)."""
+    return radial_quantile(P_NE, 0.5, iters, nodes)
+
+
+def radial_quantile(P_NE: np.ndarray, p: float, iters: int = 40, nodes: int = 40) -> np.ndarray:
+    """The radius (m) holding probability ``p`` of zero-mean Gaussian horizontal errors with
+    covariance ``P_NE (..., 2, 2)`` (m²): CEP for ``p = 0.5``, R95 for 0.95.
 
     In the principal axes (σ1 ≥ σ2), with ``x = R sin θ`` along the major axis,
     ``P(r < R) = 2 ∫₀^{π/2} φ(R sin θ/σ1)/σ1 · erf(R cos θ/(√2 σ2)) R cos θ dθ`` (smooth for any
-    σ2/σ1, Gauss-Legendre), solved for ``P = 1/2`` by bisection inside the exact bracket
-    ``[0.6745 σ1, 1.1775 σ1]`` (the line and circular limits); ~1e-8 relative."""
-    from scipy.special import erf
+    σ2/σ1, Gauss-Legendre), solved for ``P = p`` by bisection inside the exact bracket
+    ``[z σ1, √(−2 ln(1 − p)) σ1]``, ``z`` the two-sided normal quantile (the line and circular
+    limits); ~1e-8 relative."""
+    from scipy.special import erf, ndtri
 
+    if not 0.0 < p < 1.0:
+        raise ValueError(f"probability must be in (0, 1), got {p!r}")
     ev = np.linalg.eigvalsh(np.asarray(P_NE, float))
     s1 = np.sqrt(np.maximum(ev[..., 1], 0.0))
     s2 = np.sqrt(np.maximum(ev[..., 0], 0.0))
@@ -500,10 +509,10 @@ def cep(P_NE: np.ndarray, iters: int = 36, nodes: int = 40) -> np.ndarray:
             * erf(Rc * ct / (math.sqrt(2.0) * s2[:, None])) * Rc * ct
         return 2.0 * np.sum(wq * integrand, axis=1)
 
-    lo, hi = 0.67448 * s1, 1.17742 * s1
+    lo, hi = float(ndtri(0.5 + 0.5 * p)) * s1, math.sqrt(-2.0 * math.log1p(-p)) * s1
     for _ in range(iters):
         mid = 0.5 * (lo + hi)
-        below = prob(mid) < 0.5
+        below = prob(mid) < p
         lo = np.where(below, mid, lo)
         hi = np.where(below, hi, mid)
     out[ok] = 0.5 * (lo + hi)
