@@ -110,6 +110,11 @@ def _run_one(st: RunState, stage: Stage, quiet: bool) -> None:
     if stage.name == "truth":
         nseg = len(st.cfg.scenario.segments)
         progress = lambda t, seg: bar.update(t, f"t={t:6.0f} s seg {seg + 1}/{nseg}")  # noqa: E731
+    if not quiet and stage.name != "truth":  # the truth shows its own progress
+        cold = stage.name in COMPILED_STAGES and _numba_cache_cold()
+        sys.stderr.write(f"{stage.name} ..." + (" (first run on this machine: compiling the numba kernels, "
+                                                "10-20 s once; cached for later runs)" if cold else "") + "\n")
+        sys.stderr.flush()
     t0 = time.perf_counter()
     rec: Record = stage.function()(st.cfg, inputs, st.rd.path, progress)
     for name, arrays in rec.arrays().items():
@@ -132,6 +137,21 @@ def _run_one(st: RunState, stage: Stage, quiet: bool) -> None:
     st.timings_s[stage.name] = time.perf_counter() - t0
     st.stages[stage.name] = "done"
     bar.close("done")
+
+
+#: stages whose first use compiles numba kernels (cached on disk afterwards)
+COMPILED_STAGES = ("covariance", "montecarlo")
+
+
+def _numba_cache_cold() -> bool:
+    """No numba cache index next to the compiled modules yet (numba writes ``*.nbi`` into the
+    package's ``__pycache__``, or into NUMBA_CACHE_DIR): the next stage compiles first."""
+    import os
+
+    roots = [Path(__file__).resolve().parent / sub / "__pycache__" for sub in ("model", "ins")]
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        roots.append(Path(os.environ["NUMBA_CACHE_DIR"]))
+    return not any(any(r.rglob("*.nbi")) for r in roots if r.is_dir())
 
 
 def _check_finite(metrics: dict, stage: str) -> None:

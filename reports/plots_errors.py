@@ -192,10 +192,18 @@ def budget_chart(names: list[str], final: np.ndarray, unit: str, history: tuple 
     ax1.grid(True, axis="x", lw=0.3)
     if ax2 is not None:
         t, vals = history
-        for i in order[::-1]:
+        # the sources that matter (≥ 1e-3 of the largest final contribution), each its own colour
+        # and line style (tab10 × 4 styles), on a log axis that starts three decades below the top
+        styles = ("-", "--", "-.", ":")
+        top = float(np.nanmax(vals)) if np.size(vals) else 1.0
+        shown = [i for i in order[::-1] if final[i] >= 1e-3 * float(np.max(final))][:12]
+        for j, i in enumerate(shown):
             tt, yy = _thin(np.asarray(t, float), np.asarray(vals[i], float))
-            ax2.plot(tt, np.where(yy > 0, yy, np.nan), lw=1.0, label=names[i])
+            ax2.plot(tt, np.where(yy > 0, yy, np.nan), lw=1.1, label=names[i], color=f"C{j % 10}",
+                     ls=styles[(j // 10) % len(styles)] if j >= 10 else styles[j % 2])
         ax2.set_yscale("log")
+        if top > 0:
+            ax2.set_ylim(top * 1e-3, top * 1.5)
         ax2.set_xlabel("time (s)")
         ax2.set_ylabel(f"horizontal σ ({unit})")
         ax2.grid(True, lw=0.3, which="both", alpha=0.5)

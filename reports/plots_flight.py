@@ -10,7 +10,7 @@ from reports.flight import load_factor_g
 
 SEGMENT_COLORS = {
     "level": "#f2f2f2", "turn": "#cfe2f3", "s_turn": "#d9ead3", "climb": "#fce5cd",
-    "descent": "#fff2cc", "pullup": "#f4cccc", "pushover": "#ead1dc", "roll": "#d9d2e9",
+    "descent": "#fff2cc", "pullup": "#f4b6b6", "pushover": "#c9e4f6", "roll": "#d9d2e9",
     "hold": "#e6e6e6",
 }
 LINE_COLORS = {

@@ -50,11 +50,34 @@ CREATE INDEX IF NOT EXISTS runs_status ON runs (status);
 """
 
 
+def _create(path: Path) -> None:
+    """Create the database with its schema under a temporary name, then rename it into place: a
+    reader that sees ``ledger.sqlite`` (``inspipe campaign --status``, a test) always finds the
+    tables.  A concurrent creator that wins is fine: the schema is the same."""
+    import os
+
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        conn = sqlite3.connect(tmp, isolation_level=None)
+        try:
+            conn.executescript(_SCHEMA)  # rollback journal here: a single file to rename
+        finally:
+            conn.close()
+        try:
+            os.link(tmp, path)  # atomic, and never replaces a ledger another process made meanwhile
+        except FileExistsError:
+            pass
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 class Ledger:
     """``Ledger(campaign_dir)``: open (create) the database; use as a context manager."""
 
     def __init__(self, campaign_dir: str | Path):
         self.path = Path(campaign_dir) / FILENAME
+        if not self.path.exists():
+            _create(self.path)  # the file appears with its tables, never empty
         self.conn = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
         self.conn.row_factory = sqlite3.Row
         mode = self.conn.execute("PRAGMA journal_mode=WAL").fetchone()[0]
