@@ -289,7 +289,8 @@ def budget_section(run, led: Ledger, figs: list) -> dict:
         if not rows:
             extra = structured(led, b, "budget")["kv"]
         elif "rss_residual" in b:
-            extra = kv_rows(led, {"rss_residual": b["rss_residual"]}, "budget")
+            extra = [{**r, "unit": "relative to the total"}
+                     for r in kv_rows(led, {"rss_residual": b["rss_residual"]}, "budget")]
     shown = {c.split(" (")[0] for c in cols}
     omitted = [k for k in (get(b, "metrics") or {}) if BUDGET_LABELS.get(k, k) not in shown] if isinstance(b, dict) else []
     return {"present": bool(rows or extra or figs), "columns": cols, "rows": rows, "extra": extra,

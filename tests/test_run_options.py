@@ -73,7 +73,7 @@ def test_stage_timings_and_skips_are_recorded(scn, tmp_path, cli):
     man = json.loads((out / "run.json").read_text())
     assert man["stages"]["budget"] == "skipped: analysis.budget = false"
     assert man["stages"]["exports"] == "skipped: outputs.tlog = false and outputs.mcap = false"
-    assert set(man["timings_s"]) == {"truth", "covariance", "montecarlo"}
+    assert set(man["timings_s"]) == {"truth", "covariance", "montecarlo", "scorecard"}
     assert all(v > 0 for v in man["timings_s"].values())
     assert not (out / "budget.npz").exists() and not (out / "flight.tlog").exists()
 
