@@ -173,21 +173,20 @@ def _cli_fails(cli, src, tmp_path, *needles):
     return line
 
 
-def test_truncated_and_corrupt_tlogs(tmp_path, cli):
-    data = SITL.read_bytes()
-    (tmp_path / "trunc.tlog").write_bytes(data[:100_003])
-    _cli_fails(cli, tmp_path / "trunc.tlog", tmp_path, "truncated")
-    bad = bytearray(data)
-    bad[50_000:50_004] = b"\x00\x00\x00\x00"
-    (tmp_path / "corrupt.tlog").write_bytes(bytes(bad))
-    _cli_fails(cli, tmp_path / "corrupt.tlog", tmp_path, "corrupt")
+def test_empty_and_not_a_tlog(tmp_path, cli):
     (tmp_path / "empty.tlog").write_bytes(b"")
     _cli_fails(cli, tmp_path / "empty.tlog", tmp_path, "empty")
+    (tmp_path / "noise.tlog").write_bytes(bytes(range(7, 250)) * 3)
+    _cli_fails(cli, tmp_path / "noise.tlog", tmp_path, "no MAVLink frame")
 
 
-def test_crc_error_is_reported(tmp_path):
-    data = bytearray(SITL.read_bytes())
-    # flip a payload byte of the first record: framing stays intact, the checksum fails
+def test_crc_error_is_reported_in_our_own_tlog(flight, tmp_path):
+    """Our own exports stay strict: one flipped payload byte (framing intact, checksum wrong)
+    refuses the file."""
+    from pipeline.io.tlog import write_tlog as _w
+
+    _w(ExportBundle(flight), tmp_path / "own.tlog", rate_hz=10.0)
+    data = bytearray((tmp_path / "own.tlog").read_bytes())
     data[8 + 10] ^= 0xFF
     (tmp_path / "crc.tlog").write_bytes(bytes(data))
     with pytest.raises(UserError, match="checksum"):
@@ -202,8 +201,8 @@ def test_log_without_attitude_or_position(flight, tmp_path, cli):
 
 
 def test_log_with_a_gap_or_too_slow(flight, tmp_path, cli):
-    third_party_tlog(flight, tmp_path / "gap.tlog", drop=(40.0, 45.0))
-    _cli_fails(cli, tmp_path / "gap.tlog", tmp_path, "gap of", "missing")
+    third_party_tlog(flight, tmp_path / "gap.tlog", drop=(30.0, 45.0))
+    _cli_fails(cli, tmp_path / "gap.tlog", tmp_path, "gap of", "--max-gap")
     third_party_tlog(flight, tmp_path / "slow.tlog", pos_hz=0.5, att_hz=4.0)
     _cli_fails(cli, tmp_path / "slow.tlog", tmp_path, "below the 1 Hz")
 
@@ -215,14 +214,6 @@ def test_import_command_writes_the_fitted_truth(tmp_path, cli):
     from pipeline.flight.trajectory import load
     t = load(out)
     assert t.meta["kind"] == "imported_tlog" and len(t) > 6000
-
-
-def test_vehicle_reboot_in_the_log_is_refused(flight, tmp_path):
-    a = third_party_tlog(flight.slice(0, 2000), tmp_path / "a.tlog")
-    b = third_party_tlog(flight.slice(0, 2000), tmp_path / "b.tlog")
-    (tmp_path / "both.tlog").write_bytes(a.read_bytes() + b.read_bytes())  # clock restarts
-    with pytest.raises(UserError, match="clock goes back"):
-        import_log(tmp_path / "both.tlog")
 
 
 def test_vectorized_tlog_decoder_agrees_with_pymavlink(flight, tmp_path):

@@ -17,8 +17,10 @@ def register(sub) -> None:
     p.add_argument("-o", "--output", required=True, help="output trajectory (.npz, or .csv)")
     p.add_argument("--rate", type=float, default=50.0,
                    help="output rate of a fitted third-party log, Hz (default 50)")
-    p.add_argument("--max-gap", type=float, default=2.0,
-                   help="longest tolerated gap in a third-party log, s (default 2)")
+    p.add_argument("--max-gap", type=float, default=10.0,
+                   help="longest gap a third-party log may have, bridged by the fit, s (default 10)")
+    p.add_argument("--segment", type=int, default=0,
+                   help="of a log with vehicle reboots, the segment to import (1-based; default: the longest)")
     p.set_defaults(func=run)
 
 
@@ -31,7 +33,13 @@ def run(args) -> int:
     out = Path(args.output)
     if out.suffix.lower() not in (".npz", ".csv"):
         raise UserError("output must end in .npz or .csv", str(out))
-    res = import_log(args.log, FitOptions(rate_hz=args.rate, max_gap_s=args.max_gap))
+    if args.max_gap <= 0 or args.segment < 0:
+        raise UserError("--max-gap must be > 0 s and --segment >= 0", "import")
+    res = import_log(args.log, FitOptions(rate_hz=args.rate, max_gap_s=args.max_gap, segment=args.segment))
+    import sys
+
+    for w in (res.report or {}).get("warnings", []):
+        sys.stderr.write(f"inspipe import: warning: {w}\n")
     out.parent.mkdir(parents=True, exist_ok=True)
     if out.suffix.lower() == ".csv":
         res.trajectory.to_csv(out)

@@ -17,9 +17,21 @@ the mechanization (built by :func:`pipeline.io.kinematics.trajectory_from_kinema
   angles only.  ``ω_nb_b`` follows from the spline's derivative.  (Euler angles: a log that goes
   within 5° of ±90° pitch is refused.)
 
+Real logs (each repaired with a warning in ``report["warnings"]`` and recorded in the truth's
+``meta["import_quality"]``, or refused with one line naming what to do):
+
+* frames out of order on the vehicle clock are sorted; a *reboot* (the clock restarting and
+  staying low) splits the log into segments, listed in the report; the longest segment is
+  imported unless ``segment`` (1-based) picks one;
+* samples before a valid position solution are cut: GPS_RAW_INT fix type < 3 where the log has
+  it, lat/lon zero, and jumps of the logged position that its own velocity cannot explain (an EKF
+  origin being set): the longest consistent span is kept;
+* gaps up to ``max_gap_s`` (default 10 s) are bridged by the fit; gaps over 1 s are listed; a
+  longer gap is refused, naming the option;
+* the fitted motion must be physical (|a| ≤ 20 g, |v| ≤ 1000 m/s), else refused naming the time.
+
 Requirements (checked, :class:`UserError` otherwise): both messages present, at least
-``min_rate_hz`` (default 1 Hz) median rate, no gap longer than ``max_gap_s`` (default 2 s) and at
-least 10 s of overlap.  What the fit costs is measured on ArduPilot SITL's own truth (``SIMSTATE``)
+``min_rate_hz`` (default 1 Hz) median rate and at least 10 s of overlap.  What the fit costs is measured on ArduPilot SITL's own truth (``SIMSTATE``)
 by :func:`compare_simstate`; figures are in ``pipeline/io/README.md``.
 """
 from __future__ import annotations
@@ -50,8 +62,11 @@ class FitOptions:
     sigma_jerk_mps3: float = 3.0
     use_rates: bool = True
     min_rate_hz: float = 1.0
-    max_gap_s: float = 2.0
+    max_gap_s: float = 10.0
     min_duration_s: float = 10.0
+    segment: int = 0  # 1-based segment of a log with reboots (0: the longest)
+
+    WARN_GAP_S = 1.0  # gaps longer than this are listed (bridged) in the report
 
 
 @dataclass(frozen=True, eq=False)
@@ -111,8 +126,39 @@ def body_to_euler_rates(euler, omega_b) -> np.ndarray:
 def _unique_sorted(t, *cols):
     order = np.argsort(t, kind="stable")
     t = t[order]
-    keep = np.concatenate([[True], np.diff(t) > 0])
+    keep = np.concatenate([[True], np.diff(t) > 0]) if len(t) else np.zeros(0, bool)
     return (t[keep],) + tuple(c[order][keep] for c in cols)
+
+
+def clock_segments(t_ms: np.ndarray, drop_ms: float = 1000.0, look: int = 10) -> list[tuple[int, int]]:
+    """``[(start, stop), ...]`` of the file-order samples between reboots of the vehicle clock.
+
+    A reboot is where the clock falls by more than ``drop_ms`` *and stays down*: the median of
+    the next ``look`` samples is also below the clock before the fall.  A few frames out of order
+    (the clock falls, then the next samples are back above) are not a reboot: they are sorted."""
+    t = np.asarray(t_ms, dtype=np.int64)
+    cuts = [0]
+    run_max = t[0] if len(t) else 0
+    for i in range(1, len(t)):
+        if t[i] < run_max - drop_ms and np.median(t[i:i + look]) < run_max - drop_ms:
+            cuts.append(i)
+            run_max = t[i]
+        else:
+            run_max = max(run_max, t[i])
+    cuts.append(len(t))
+    return [(a, b) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
+
+
+def _position_jumps(t, p_ned, v_ned, tol_m: float = 25.0, tol_mps: float = 3.0) -> np.ndarray:
+    """Indices ``i`` where the step from sample i-1 to i moves the position by more than its own
+    logged velocity can explain (``tol_m + tol_mps·Δt`` beyond the trapezoid of the velocities):
+    a position source switching on (an EKF origin, a first fix).  Only steps at the log's own
+    sampling (≤ 2 s): across a gap the motion is unknown, and the gap rule decides."""
+    dt = np.diff(t)
+    dp = np.diff(p_ned, axis=0)
+    pred = 0.5 * (v_ned[1:] + v_ned[:-1]) * dt[:, None]
+    err = np.linalg.norm(dp - pred, axis=1)
+    return np.flatnonzero((err > tol_m + tol_mps * dt) & (dt <= 2.0)) + 1
 
 
 def _check_sampling(name, t, options: FitOptions, where):
@@ -125,9 +171,15 @@ def _check_sampling(name, t, options: FitOptions, where):
                         "needs", where)
     i = int(np.argmax(dt))
     if dt[i] > options.max_gap_s:
-        raise UserError(f"{name}: gap of {dt[i]:.2f} s after t_boot = {t[i]:.3f} s (more than "
-                        f"{options.max_gap_s:g} s missing)", where)
+        raise UserError(f"{name}: gap of {dt[i]:.2f} s after t_boot = {t[i]:.3f} s (more than the "
+                        f"{options.max_gap_s:g} s the fit bridges: raise --max-gap / [truth] max_gap_s "
+                        "if the motion was steady)", where)
     return med
+
+
+def _gaps(t, over_s: float) -> list[dict]:
+    dt = np.diff(t)
+    return [{"after_t_boot_s": float(t[i]), "duration_s": float(dt[i])} for i in np.flatnonzero(dt > over_s)]
 
 
 def _pick_system(msgs: TlogMessages) -> int:
@@ -154,21 +206,71 @@ def fit_tlog(msgs: TlogMessages, options: FitOptions = FitOptions()) -> FitResul
     sysid = _pick_system(msgs)
     g = msgs.get(sysid, "GLOBAL_POSITION_INT")
     a = msgs.get(sysid, "ATTITUDE")
-    for name, stream in (("GLOBAL_POSITION_INT", g), ("ATTITUDE", a)):
-        back = np.flatnonzero(np.diff(stream["time_boot_ms"].astype(np.int64)) < -1000)
-        if len(back):
-            raise UserError(f"{name}: the vehicle clock goes back by "
-                            f"{-np.diff(stream['time_boot_ms'].astype(np.int64))[back[0]] / 1e3:.1f} s "
-                            f"at message {back[0] + 1} (a reboot?): split the log", where)
+    warnings, quality = [], {"reading": dict(msgs.notes)}
+    for k, v in msgs.notes.items():
+        if v and k in ("skipped_bytes", "dropped_final_record"):
+            warnings.append(f"{k.replace('_', ' ')}: {v}")
+        if isinstance(v, dict) and v:
+            warnings.append(f"{k.replace('_', ' ')}: " + ", ".join(f"{n} {c}" for n, c in sorted(v.items())))
+    # reboots: segments of the vehicle clock, in file order (GLOBAL_POSITION_INT decides)
+    segs = clock_segments(g["time_boot_ms"])
+    if len(segs) > 1:
+        spans = [(float(g["time_boot_ms"][i0] * 1e-3), float(g["time_boot_ms"][i1 - 1] * 1e-3)) for i0, i1 in segs]
+        lengths = [e - b for b, e in spans]
+        pick = options.segment or int(np.argmax(lengths)) + 1
+        if not 1 <= pick <= len(segs):
+            raise UserError(f"the log has {len(segs)} segments between vehicle reboots; segment {pick} does not "
+                            "exist (choose 1.." + str(len(segs)) + ")", where)
+        pos0 = g["_pos"][segs[pick - 1][0]]
+        pos1 = g["_pos"][segs[pick][0]] if pick < len(segs) else np.iinfo(np.int64).max
+        g = {k: (v[(g["_pos"] >= pos0) & (g["_pos"] < pos1)] if isinstance(v, np.ndarray) else v) for k, v in g.items()}
+        a = {k: (v[(a["_pos"] >= pos0) & (a["_pos"] < pos1)] if isinstance(v, np.ndarray) else v) for k, v in a.items()}
+        quality["segments"] = [{"index": i + 1, "t_boot_start_s": b_, "t_boot_end_s": e_, "duration_s": e_ - b_}
+                               for i, (b_, e_) in enumerate(spans)]
+        quality["segment_imported"] = pick
+        warnings.append(f"the vehicle rebooted: {len(segs)} segments "
+                        f"({', '.join(f'{d:.0f} s' for d in lengths)}); importing segment {pick}"
+                        + (" (the longest)" if not options.segment else "") + "; choose another with --segment")
     fix = ~((g["lat"] == 0) & (g["lon"] == 0))  # no GPS fix yet
+    raw = msgs.get(sysid, "GPS_RAW_INT")
+    if raw is not None and len(raw["_pos"]) and np.any(raw["fix_type"] >= 3):
+        first_fix = int(raw["_pos"][np.flatnonzero(raw["fix_type"] >= 3)[0]])
+        before = (g["_pos"] < first_fix) & fix
+        if before.any():
+            quality["trimmed_before_gps_fix_s"] = float(np.ptp(g["time_boot_ms"][before]) * 1e-3)
+            warnings.append(f"cut {int(before.sum())} position samples before the first 3-D GPS fix")
+        fix &= g["_pos"] >= first_fix
+    elif raw is not None and len(raw["_pos"]):
+        raise UserError("GPS_RAW_INT never reports a 3-D fix (fix_type >= 3): no valid position to build a "
+                        "truth from", where)
     tg, lat_deg, lon_deg, alt_m, vel = _unique_sorted(
         g["time_boot_ms"][fix] * 1e-3, g["lat"][fix] * 1e-7, g["lon"][fix] * 1e-7,
         g["alt"][fix] * 1e-3, np.column_stack([g["vx"], g["vy"], g["vz"]])[fix] * 1e-2)
     ta, eul, rates = _unique_sorted(a["time_boot_ms"] * 1e-3,
                                     np.column_stack([a["roll"], a["pitch"], a["yaw"]]),
                                     np.column_stack([a["rollspeed"], a["pitchspeed"], a["yawspeed"]]))
+    n_sorted = int(np.sum(np.diff(g["time_boot_ms"].astype(np.int64)) < 0)) if len(g["time_boot_ms"]) else 0
+    if n_sorted:
+        quality["out_of_order_position_frames"] = n_sorted
+        warnings.append(f"{n_sorted} GLOBAL_POSITION_INT frames out of order on the vehicle clock: sorted")
     if len(tg) == 0:
-        raise UserError("GLOBAL_POSITION_INT has no position fix (all lat/lon zero)", where)
+        raise UserError("GLOBAL_POSITION_INT has no position fix (all lat/lon zero, or before the first GPS "
+                        "fix): no position to build a truth from", where)
+    if len(ta) == 0:
+        raise UserError("ATTITUDE has no samples in the imported span", where)
+    # position jumps the logged velocity cannot explain: keep the longest consistent span
+    if len(tg) > 2:
+        o = (np.radians(lat_deg[0]), np.radians(lon_deg[0]), float(alt_m[0]))
+        jumps = _position_jumps(tg, local_ned(np.radians(lat_deg), np.radians(lon_deg), alt_m, o), vel)
+        if len(jumps):
+            cuts = np.concatenate([[0], jumps, [len(tg)]])
+            k = int(np.argmax(np.diff(tg[np.minimum(cuts, len(tg) - 1)])))
+            keep = slice(int(cuts[k]), int(cuts[k + 1]))
+            quality["trimmed_position_jumps"] = [{"t_boot_s": float(tg[j])} for j in jumps]
+            warnings.append(f"{len(jumps)} position jump(s) the logged velocity cannot explain (first at "
+                            f"t_boot = {tg[jumps[0]]:.1f} s): kept the consistent span "
+                            f"{tg[keep][0]:.1f}-{tg[keep][-1]:.1f} s")
+            tg, lat_deg, lon_deg, alt_m, vel = tg[keep], lat_deg[keep], lon_deg[keep], alt_m[keep], vel[keep]
     t0, t1 = max(tg[0], ta[0]), min(tg[-1], ta[-1])
     if t1 - t0 < options.min_duration_s:
         raise UserError(f"position and attitude overlap for only {max(t1 - t0, 0):.1f} s (need "
@@ -180,6 +282,12 @@ def fit_tlog(msgs: TlogMessages, options: FitOptions = FitOptions()) -> FitResul
     ta, eul, rates = ta[sel_a], eul[sel_a], rates[sel_a]
     dt_g = _check_sampling("GLOBAL_POSITION_INT", tg, options, where)
     dt_a = _check_sampling("ATTITUDE", ta, options, where)
+    for name, tt in (("GLOBAL_POSITION_INT", tg), ("ATTITUDE", ta)):
+        gaps = _gaps(tt, options.WARN_GAP_S)
+        if gaps:
+            quality.setdefault("bridged_gaps", {})[name] = gaps
+            warnings.append(f"{name}: {len(gaps)} gap(s) bridged by the fit (longest "
+                            f"{max(x['duration_s'] for x in gaps):.1f} s)")
     if np.max(np.abs(eul[:, 1])) > np.radians(85.0):
         raise UserError("ATTITUDE pitch within 5 deg of +-90 deg: the Euler-angle fit cannot "
                         "represent it", where)
@@ -211,11 +319,18 @@ def fit_tlog(msgs: TlogMessages, options: FitOptions = FitOptions()) -> FitResul
     e_out, ed_out = att(t_out), att(t_out, 1)
     e_out[:, 2] = np.angle(np.exp(1j * e_out[:, 2]))  # yaw back to (-pi, pi]
 
+    amax, vmax = np.linalg.norm(acc, axis=1), np.linalg.norm(v, axis=1)
+    if amax.max() > 20 * earth.G0_MPS2 or vmax.max() > 1000.0:
+        i = int(np.argmax(amax)) if amax.max() > 20 * earth.G0_MPS2 else int(np.argmax(vmax))
+        raise UserError(f"the fitted motion is not physical at t_boot = {t_out[i]:.1f} s (|a| = {amax[i]:.0f} m/s², "
+                        f"|v| = {vmax[i]:.0f} m/s): the log's position is not a valid solution there "
+                        "(before the EKF origin?); pick a segment or trim the log", where)
     traj = trajectory_from_kinematics(
         t_out - t0, origin, p, v, acc, e_out, ed_out, segment_names=("recorded",),
         meta={"kind": "imported_tlog", "source": where, "sysid": int(sysid),
               "t0_boot_s": float(t0), "rate_hz": options.rate_hz, "fit": options.__dict__.copy(),
-              "alt_reference": "GLOBAL_POSITION_INT.alt (MSL) taken as ellipsoidal height"})
+              "alt_reference": "GLOBAL_POSITION_INT.alt (MSL) taken as ellipsoidal height",
+              "import_quality": {**quality, "warnings": list(warnings)}})
 
     # residuals at the logged samples (inside the span)
     ig = (tg >= t0) & (tg <= t1)
@@ -228,6 +343,7 @@ def fit_tlog(msgs: TlogMessages, options: FitOptions = FitOptions()) -> FitResul
         "residual_pos_rms_m": float(np.sqrt(np.mean(res_p ** 2))),
         "residual_vel_rms_mps": float(np.sqrt(np.mean(res_v ** 2))),
         "residual_att_max_rad": float(np.abs(att(ta[ia]) - un[ia]).max()) if ia.any() else 0.0,
+        "quality": quality, "warnings": warnings,
     }
     simstate = compare_simstate(msgs, sysid, traj, t0)
     if simstate:
@@ -236,23 +352,30 @@ def fit_tlog(msgs: TlogMessages, options: FitOptions = FitOptions()) -> FitResul
 
 
 # ----------------------------------------------------------------------------- accuracy
-def _boot_offset_us(msgs: TlogMessages, sysid: int) -> float:
-    """Median of (record stamp − vehicle boot time) over ATTITUDE: maps stamps to boot time."""
+def boot_time_s(msgs: TlogMessages, sysid: int, stream: dict) -> np.ndarray:
+    """Vehicle boot time (s) of each record of a stream without a time field (SIMSTATE, AHRS2),
+    from its neighbours in the file: the ATTITUDE frame just before it (by file position) gives
+    its boot time, and the record stamps' difference over that short interval is added.  Host
+    stamps drift against the vehicle clock (by seconds over a long log), so one offset for the
+    whole log would misplace samples; neighbours are milliseconds apart."""
     a = msgs.get(sysid, "ATTITUDE")
-    return float(np.median(a["_t_us"] - a["time_boot_ms"] * 1000))
+    order = np.argsort(a["_pos"], kind="stable")
+    apos, aboot, astamp = a["_pos"][order], a["time_boot_ms"][order] * 1e-3, a["_t_us"][order]
+    k = np.clip(np.searchsorted(apos, stream["_pos"]) - 1, 0, len(apos) - 1)
+    return aboot[k] + (stream["_t_us"] - astamp[k]) * 1e-6
 
 
 def compare_simstate(msgs: TlogMessages, sysid: int, traj: Trajectory, t0_boot_s: float) -> dict:
     """RMS differences between the fitted truth and ArduPilot SITL's ``SIMSTATE`` (the
     simulator's own state), and, as the baseline, between the logged ``ATTITUDE`` and SIMSTATE.
 
-    SIMSTATE has no time field; its boot time comes from the record stamp minus the median
-    stamp-to-boot offset of ATTITUDE (the same telemetry stream).  Returns ``{}`` without SIMSTATE.
+    SIMSTATE has no time field; its boot time comes from its neighbouring ATTITUDE frames
+    (:func:`boot_time_s`).  Returns ``{}`` without SIMSTATE.
     """
     s = msgs.get(sysid, "SIMSTATE")
     if s is None or len(s["_t_us"]) < 4:
         return {}
-    tb = (s["_t_us"] - _boot_offset_us(msgs, sysid)) * 1e-6 - t0_boot_s
+    tb = boot_time_s(msgs, sysid, s) - t0_boot_s
     inside = (tb >= traj.t_s[0]) & (tb <= traj.t_s[-1])
     if inside.sum() < 4:
         return {}

@@ -34,7 +34,7 @@ from pipeline.io.tlog_read import TlogMessages, read_tlog
 from pipeline.usererror import UserError
 
 TLOG_TYPES = ("GLOBAL_POSITION_INT", "ATTITUDE", "SIM_STATE", "SIMSTATE", "SYSTEM_TIME",
-              "LOCAL_POSITION_NED")
+              "LOCAL_POSITION_NED", "GPS_RAW_INT")
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,8 +64,12 @@ def import_log(path: str | os.PathLike, fit_options: FitOptions | None = None) -
         return ImportResult(read_csv(path), "csv")
     if suffix == ".mcap":
         return ImportResult(read_own_mcap(path), "mcap")
-    msgs = read_tlog(path, TLOG_TYPES)
+    msgs = read_tlog(path, TLOG_TYPES, strict=False)  # third-party logs: read as pymavlink would
     if is_own_tlog(msgs):
+        repaired = {k: v for k, v in msgs.notes.items() if v}
+        if repaired:  # our own exports stay strict: any damage is refused
+            read_tlog(path, TLOG_TYPES, strict=True)
+            raise UserError(f"damaged inspipe tlog ({repaired})", str(path))
         return ImportResult(own_tlog_to_trajectory(msgs), "tlog")
     res = fit_tlog(msgs, fit_options or FitOptions())
     return ImportResult(res.trajectory, "tlog_fit", res.report)

@@ -26,6 +26,7 @@ class TlogMessages:
     streams: dict = field(default_factory=dict)
     texts: dict = field(default_factory=dict)  # sysid -> [(t_us, severity, text)]
     n_messages: int = 0
+    notes: dict = field(default_factory=dict)  # what reading repaired or ignored (see read_tlog)
 
     def get(self, sysid: int, mtype: str) -> dict | None:
         return self.streams.get((sysid, mtype))
@@ -37,33 +38,91 @@ class TlogMessages:
         return sorted(ids, key=lambda s: -len(self.streams[(s, types[0])]["_t_us"]))
 
 
-def walk_records(path: Path, data: bytes) -> tuple[np.ndarray, np.ndarray]:
-    """Record start offsets and frame lengths ``(K,)`` of a tlog (8-byte stamp + one frame).
-    :class:`UserError` on an empty, truncated or corrupt file (naming the byte offset)."""
+def _frame_len(data: bytes, pos: int) -> int | None:
+    """Length of the MAVLink frame of the record at ``pos`` (None: no frame starts there, or
+    its header is cut off by the end of the data)."""
+    size = len(data)
+    if pos + 9 > size:
+        return None
+    magic = data[pos + 8]
+    if magic == 0xFD:
+        if pos + 11 > size:
+            return None
+        return 12 + data[pos + 9] + (13 if data[pos + 10] & 1 else 0)
+    if magic == 0xFE:
+        return 8 + data[pos + 9]
+    return None
+
+
+def _resync(data: bytes, pos: int, chain: int = 3) -> int | None:
+    """The next record start after ``pos``: a stamp + frame whose next ``chain`` records also
+    frame (or that ends the file), as pymavlink finds its way back after junk."""
+    size = len(data)
+    j = pos + 1
+    while j + 9 <= size:
+        k = data.find(b"\xfd", j + 8)
+        k2 = data.find(b"\xfe", j + 8)
+        cands = [c for c in (k, k2) if c >= 0]
+        if not cands:
+            return None
+        j = min(cands) - 8
+        q, ok = j, True
+        for _ in range(chain):
+            n = _frame_len(data, q)
+            if n is None or q + 8 + n > size:
+                ok = False
+                break
+            q += 8 + n
+            if q == size:
+                break
+        if ok:
+            return j
+        j += 1
+    return None
+
+
+def walk_records(path: Path, data: bytes, strict: bool = True) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Record start offsets and frame lengths ``(K,)`` of a tlog (8-byte stamp + one frame), and
+    what was repaired (``notes``: ``skipped_bytes``, ``resyncs``, ``dropped_final_record``).
+
+    ``strict`` (our own exports): :class:`UserError` on any damage, naming the byte offset.
+    Otherwise (third-party logs) as pymavlink reads them: junk between records is skipped up to
+    the next record that frames (counted), and an incomplete last record (a ground station
+    stopped mid-write) is dropped."""
     if not data:
         raise UserError("empty file (expected a MAVLink .tlog)", str(path))
     pos, size = 0, len(data)
     offs, lens = [], []
+    notes = {"skipped_bytes": 0, "resyncs": 0, "dropped_final_record": False}
     while pos < size:
-        if pos + 9 > size:
-            raise UserError(f"truncated: the last record at byte {pos} is incomplete", str(path))
-        magic = data[pos + 8]
-        if magic == 0xFD:
-            if pos + 11 > size:
-                raise UserError(f"truncated: the last record at byte {pos} is incomplete", str(path))
-            flen = 12 + data[pos + 9] + (13 if data[pos + 10] & 1 else 0)
-        elif magic == 0xFE:
-            flen = 8 + data[pos + 9]
-        else:
-            raise UserError(f"corrupt: no MAVLink frame at byte {pos + 8} (record {len(offs)}); "
-                            "not a tlog, or damaged", str(path))
-        if pos + 8 + flen > size:
-            raise UserError(f"truncated: the last record at byte {pos} is incomplete "
-                            f"({size - pos} of {8 + flen} bytes)", str(path))
+        flen = _frame_len(data, pos)
+        rem = size - pos
+        cut = (flen is not None and pos + 8 + flen > size) or \
+            (flen is None and rem < 11 and (rem <= 8 or data[pos + 8] in (0xFD, 0xFE)))
+        if cut:
+            if strict:
+                raise UserError(f"truncated: the last record at byte {pos} is incomplete "
+                                f"({size - pos} bytes)", str(path))
+            notes["dropped_final_record"] = True
+            break
+        if flen is None:
+            if strict:
+                raise UserError(f"corrupt: no MAVLink frame at byte {pos + 8} (record {len(offs)}); "
+                                "not a tlog, or damaged", str(path))
+            nxt = _resync(data, pos)
+            if nxt is None:
+                notes["skipped_bytes"] += size - pos
+                break
+            notes["skipped_bytes"] += nxt - pos
+            notes["resyncs"] += 1
+            pos = nxt
+            continue
         offs.append(pos)
         lens.append(flen)
         pos += 8 + flen
-    return np.asarray(offs, dtype=np.int64), np.asarray(lens, dtype=np.int64)
+    if not offs:
+        raise UserError("no MAVLink frame found (not a tlog)", str(path))
+    return np.asarray(offs, dtype=np.int64), np.asarray(lens, dtype=np.int64), notes
 
 
 def check_framing(path: Path) -> int:
@@ -71,7 +130,7 @@ def check_framing(path: Path) -> int:
     return len(walk_records(path, path.read_bytes())[0])
 
 
-def _decode_columns(path: Path, data: bytes, offs, flen, wanted: set) -> TlogMessages:
+def _decode_columns(path: Path, data: bytes, offs, flen, wanted: set, strict: bool = True) -> TlogMessages:
     """Vectorized decoding: frames grouped by (version, sysid, msgid), CRC-checked with
     :func:`pipeline.io.mavlink2.x25_crc`, payloads (zero-restored) viewed as the dialect's
     structured dtype."""
@@ -84,7 +143,6 @@ def _decode_columns(path: Path, data: bytes, offs, flen, wanted: set) -> TlogMes
     magic = buf[start]
     v2 = magic == 0xFD
     plen = buf[start + 1].astype(np.int64)
-    hlen = np.where(v2, 10, 6)
     sysid = np.where(v2, buf[np.minimum(start + 5, len(buf) - 1)], buf[start + 3]).astype(np.int64)
     msgid = np.where(v2, buf[np.minimum(start + 7, len(buf) - 1)].astype(np.int64)
                      | (buf[np.minimum(start + 8, len(buf) - 1)].astype(np.int64) << 8)
@@ -94,6 +152,8 @@ def _decode_columns(path: Path, data: bytes, offs, flen, wanted: set) -> TlogMes
     stamps = stamps.astype(np.int64)
     names = {"STATUSTEXT"} | set(wanted)
     streams, texts, bad, first_bad = {}, {}, 0, None
+    ignored: dict = {}  # message name -> frames failing their checksum that the import does not use
+    dropped: dict = {}  # message name -> bad frames of a used message, left out
     for mid in np.unique(msgid):
         cls = dialect.mavlink_map.get(int(mid))
         sel_m = msgid == mid
@@ -113,11 +173,22 @@ def _decode_columns(path: Path, data: bytes, offs, flen, wanted: set) -> TlogMes
             r = np.arange(len(sel))
             got = frames[r, stop].astype(np.uint16) | (frames[r, stop + 1].astype(np.uint16) << 8)
             badrows = np.flatnonzero(got != crc)
-            if len(badrows):
+            if len(badrows) and not strict:
+                if cls.msgname not in names:  # not used: counted and ignored
+                    ignored[cls.msgname] = ignored.get(cls.msgname, 0) + len(badrows)
+                    continue
+                if len(badrows) > 0.05 * len(sel):
+                    raise UserError(f"corrupt: {len(badrows)} of {len(sel)} {cls.msgname} frames fail their "
+                                    f"checksum (first: message {int(sel[badrows[0]])} of {len(offs)}); "
+                                    "too many to leave out", str(path))
+                dropped[cls.msgname] = dropped.get(cls.msgname, 0) + len(badrows)
+                good = np.setdiff1d(np.arange(len(sel)), badrows)
+                sel, frames, stop = sel[good], frames[good], stop[good]
+            elif len(badrows):
                 bad += len(badrows)
                 k = int(sel[badrows[0]])
                 first_bad = k if first_bad is None else min(first_bad, k)
-            if cls.msgname not in names:
+            if cls.msgname not in names or not len(sel):
                 continue
             dt = payload_dtype(cls)
             pay = np.zeros((len(sel), dt.itemsize), dtype=np.uint8)
@@ -153,21 +224,28 @@ def _decode_columns(path: Path, data: bytes, offs, flen, wanted: set) -> TlogMes
             texts[sid] = list(zip(cols["_t_us"].tolist(), cols["severity"].tolist(), cols["text"]))
             if "STATUSTEXT" not in wanted:
                 del streams[(sid, name)]
-    return TlogMessages(str(path), streams, texts, len(offs))
+    return TlogMessages(str(path), streams, texts, len(offs),
+                        {"bad_checksum_ignored": ignored, "bad_checksum_dropped": dropped})
 
 
-def read_tlog(path: str | os.PathLike, types: tuple[str, ...], engine: str = "columns") -> TlogMessages:
+def read_tlog(path: str | os.PathLike, types: tuple[str, ...], engine: str = "columns",
+              strict: bool = True) -> TlogMessages:
     """Decode messages of ``types`` (and STATUSTEXT) from every system of a tlog.
 
     ``engine``: ``"columns"`` (vectorized, :func:`_decode_columns`) or ``"pymavlink"`` (one
-    ``recv_msg`` per message; the reference the tests compare with)."""
+    ``recv_msg`` per message; the reference the tests compare with).  ``strict=False`` reads a
+    third-party log as pymavlink would (:func:`walk_records`), ignores frames failing their
+    checksum in messages it does not use and leaves out the few of those it uses; ``notes``
+    counts all of it."""
     path = Path(path)
     if not path.exists():
         raise UserError("no such file (expected a MAVLink .tlog)", str(path))
     data = path.read_bytes()
-    offs, flen = walk_records(path, data)
+    offs, flen, framing = walk_records(path, data, strict)
     if engine == "columns":
-        return _decode_columns(path, data, offs, flen, set(types))
+        msgs = _decode_columns(path, data, offs, flen, set(types), strict)
+        msgs.notes.update(framing)
+        return msgs
     n_records = len(offs)
     # pymavlink picks its MAVLink 1 or 2 parser from the first frame unless told; the MAVLink 2
     # parser reads both, so a log that starts with a MAVLink 1 frame still decodes

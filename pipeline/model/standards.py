@@ -64,12 +64,12 @@ class ScorecardRecord(Record):
             for mech, per in self.montecarlo.items():
                 m = per[name]
                 lo, hi = m["interval_m"]
-                span = f"[{lo:.4g}, {hi:.4g}] m" if hi is not None else f"[{lo:.4g} m, open above: too few runs]"
-                rows.append({"name": f"scorecard {mech}: covariance {'CEP' if p == 0.5 else 'R95'} at "
-                                     f"t = {m['t_s']:.0f} s within the Monte Carlo's "
-                                     f"{100 * self.confidence:g} % order-statistic interval {span}",
+                # a stable name (no numbers that move with the run): the interval is in the row
+                rows.append({"name": f"scorecard {mech}: covariance {'CEP' if p == 0.5 else 'R95'} at the end within "
+                                     f"the Monte Carlo's {100 * self.confidence:g} % order-statistic interval"
+                                     + ("" if hi is not None else " (open above: too few runs)"),
                              "unit": "m", "value": m["covariance_m"], "bound": hi if hi is not None else lo,
-                             "pass": _inside(m)})
+                             "bound_low": lo, "pass": _inside(m)})
         return rows
 
 
