@@ -64,7 +64,8 @@ def resolve(scn: Scenario) -> RunConfig:
     sources = imu_grades.parse_imu_section(scn.section("imu"), where("imu"))
     analysis = parse_analysis_section(scn.section("analysis"), where("analysis"))
     ins = parse_ins_section(scn.section("ins"), where("ins"), analysis)
-    if ins.imu_rate_hz == 0:  # "the truth's rate", stated as the rate it is
+    if ins.imu_rate_hz == 0 and not scn.is_recorded:  # "the truth's rate", stated as the rate it is
+        # (a recorded flight's rate is the log's, known once it is read)
         ins = dataclasses.replace(ins, imu_rate_hz=float(scn.sample_rate_hz))
     outputs = parse_outputs_section(scn.section("outputs"), where("outputs"))
     _check_combinations(scn, ins, where)
@@ -74,7 +75,7 @@ def resolve(scn: Scenario) -> RunConfig:
 def _check_combinations(scn: Scenario, ins: InsConfig, where) -> None:
     """What each section allows but the run cannot do together, caught before the flight."""
     truth_hz = scn.sample_rate_hz
-    if ins.imu_rate_hz:
+    if ins.imu_rate_hz and not scn.is_recorded:
         ratio = truth_hz / ins.imu_rate_hz
         if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6 * ratio:
             raise UserError(f"expected an IMU rate that divides the truth sample rate {truth_hz:g} Hz "

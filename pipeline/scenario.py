@@ -28,6 +28,16 @@ SUPPORTED_AIRCRAFT = {
     "A320": ("transport", "Airbus A320, twin turbofan"),
     "f16": ("fighter", "General Dynamics F-16, fly-by-wire fighter"),
     "stationary": ("synthetic", "vehicle at rest on the rotating Earth (analytic checks)"),
+    "recorded": ("recorded", "a recorded flight: the [truth] log (set automatically with [truth])"),
+}
+
+TRUTH_FIELDS = {
+    "log": Field(str, REQUIRED, doc="recorded flight used as the truth: a tlog, our MCAP/CSV/npz; "
+                                    "relative to the scenario file"),
+    "rate_hz": Field(float, 50.0, 1.0, 1000.0, doc="rate of the fitted truth of a third-party log, Hz"),
+    "max_gap_s": Field(float, 10.0, 0.0, 600.0, min_exclusive=True,
+                       doc="longest gap the fit bridges in a third-party log, s"),
+    "segment": Field(int, 0, 0, 1000, doc="of a log with vehicle reboots, the segment (1-based; 0 = the longest)"),
 }
 
 TOP_FIELDS = {
@@ -147,10 +157,15 @@ class Scenario:
     sections: dict = field(default_factory=dict)  # raw later-stage tables
     source_text: str = ""
     raw: dict = field(default_factory=dict, repr=False)  # the parsed TOML, for overrides
+    truth: dict = field(default_factory=dict)  # checked [truth] table (a recorded flight), "log" absolute
 
     @property
     def is_stationary(self) -> bool:
         return self.aircraft == "stationary"
+
+    @property
+    def is_recorded(self) -> bool:
+        return bool(self.truth)
 
     @property
     def rate_hz(self) -> float:
@@ -172,9 +187,16 @@ class Scenario:
                 "sections": self.sections}
 
     def flight_hash(self) -> str:
-        """Hash of what determines the truth flight (not the analysis sections)."""
+        """Hash of what determines the truth flight (not the analysis sections); of a recorded
+        flight, the log's content and the import options."""
         d = self.resolved()
         d.pop("sections")
+        if self.truth:
+            try:
+                content = hashlib.sha256(Path(self.truth["log"]).read_bytes()).hexdigest()
+            except OSError:
+                content = "unreadable"
+            d["truth"] = {**{k: v for k, v in self.truth.items() if k != "log"}, "log_sha256": content}
         return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     def section(self, name: str) -> dict:
@@ -209,10 +231,12 @@ def load(path: str | Path) -> Scenario:
 
 
 def from_dict(data: dict, path: str, text: str = "") -> Scenario:
-    known = {*TOP_FIELDS, "initial", "simulation", "environment", "segment", *LATER_SECTIONS}
+    known = {*TOP_FIELDS, "initial", "simulation", "environment", "segment", "truth", *LATER_SECTIONS}
     for key in data:
         if key not in known:
             raise unknown_key_error(key, known, path)
+    if "truth" in data:
+        return _recorded(data, path, text)
     top = check_table({k: data[k] for k in TOP_FIELDS if k in data}, TOP_FIELDS, f"{path}:")
     where = lambda sec: f"{path}: {sec}"  # noqa: E731
     if "initial" not in data:
@@ -267,6 +291,41 @@ def from_dict(data: dict, path: str, text: str = "") -> Scenario:
                     environment, tuple(segments), sections, text, copy.deepcopy(data))
 
 
+def _recorded(data: dict, path: str, text: str) -> Scenario:
+    """A scenario whose truth is a recorded flight (``[truth] log``): no aircraft, initial
+    conditions or segments (the log has them); the analysis sections as usual."""
+    where = f"{path}: truth"
+    flight_keys = [k for k in ("aircraft", "initial", "simulation", "environment", "segment") if k in data]
+    if flight_keys:
+        raise UserError(f"a recorded flight ([truth] log) takes no {', '.join(flight_keys)}: the log is the flight",
+                        f"{path}: {flight_keys[0]}")
+    truth = check_table(data["truth"], TRUTH_FIELDS, where)
+    log = Path(truth["log"]).expanduser()
+    if not log.is_absolute():
+        log = (Path(path).parent / log) if not path.startswith("<") else log
+    if not log.is_file():
+        raise UserError(f"no such log file: {log}", f"{where}.log")
+    truth["log"] = str(log.resolve())
+    raw = copy.deepcopy(data)
+    if raw["truth"].get("log") != truth["log"]:  # the stored scenario names the log absolutely
+        import tomli_w
+
+        raw["truth"]["log"] = truth["log"]
+        text = "# [truth] log made absolute when the scenario was read\n" + tomli_w.dumps(raw)
+    top = check_table({k: data[k] for k in TOP_FIELDS if k in data and k != "aircraft"},
+                      {k: f for k, f in TOP_FIELDS.items() if k != "aircraft"}, f"{path}:")
+    sections = {}
+    for sec in LATER_SECTIONS:
+        if sec in data:
+            if not isinstance(data[sec], dict):
+                raise UserError("expected a table", f"{path}: {sec}")
+            sections[sec] = data[sec]
+    rate = truth["rate_hz"]
+    return Scenario(path, top["name"] or Path(path).stem, top["description"] or f"recorded flight {log.name}",
+                    "recorded", {}, {"rate_hz": rate, "sample_rate_hz": rate, "fuel_freeze": False}, {}, (),
+                    sections, text, raw, truth)
+
+
 def apply_overrides(scn: Scenario, overrides: dict, where: str = "overrides") -> Scenario:
     """A new scenario with dotted-key overrides applied, e.g. ``{"imu.grade": "tactical",
     "ins.mechanization": "strapdown", "name": "x"}``; validated like a file.  The new
@@ -319,6 +378,11 @@ def flight_reference(table) -> list[str]:
         "## `[initial]`", "", table(INITIAL_FIELDS), "",
         "## `[simulation]`", "", table(SIMULATION_FIELDS), "",
         "## `[environment]` (optional)", "", table(ENVIRONMENT_FIELDS), "",
+        "## `[truth]` (instead of the flight): a recorded flight as the truth", "",
+        "With `[truth] log = \"PATH\"` the scenario has no `aircraft`, `[initial]`, `[simulation]`,",
+        "`[environment]` or `[[segment]]`: the log is the flight (imported as `inspipe import` does;",
+        "the import's warnings and quality record go to `metrics.json[\"flight\"][\"import\"]` and the report).", "",
+        table(TRUTH_FIELDS), "",
         "## `[[segment]]` (one or more, flown in order)", "",
         "Every segment takes `type`, an optional `name`, and `max_duration_s` (the end condition must",
         "be reached within it, else the flight stops with an error). Each starts from the state the",

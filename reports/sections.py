@@ -222,7 +222,22 @@ def flight_section(run, led: Ledger, figs: list) -> dict:
     for i, s in enumerate(segs):
         cells = [led.add(s[k], f"{src}.segments[{i}].{k}") if k in s else None for _, k, _ in columns]
         rows.append({"index": i + 1, "name": fmt(s.get("name")), "type": fmt(s.get("type")), "cells": cells})
+    imp = mf.get("import") if isinstance(mf.get("import"), dict) else None
+    import_rows, import_warnings = [], []
+    if imp:
+        for label, key, unit in (("source kind", "kind", ""), ("position rate", "position_rate_hz", "Hz"),
+                                 ("attitude rate", "attitude_rate_hz", "Hz"), ("fitted span", "duration_s", "s"),
+                                 ("position fit residual (RMS)", "residual_pos_rms_m", "m"),
+                                 ("velocity fit residual (RMS)", "residual_vel_rms_mps", "m/s"),
+                                 ("against the log's own truth: horizontal (RMS)", "simstate.horizontal_position_rms_m", "m"),
+                                 ("against the log's own truth: yaw (RMS)", "simstate.yaw_rms_deg", "deg")):
+            v = get(imp, key)
+            if v is not None:
+                import_rows.append({"label": label, "unit": unit,
+                                    "value": led.add(v, f"{src}.import.{key}") if is_number(v) else fmt(v)})
+        import_warnings = [str(w) for w in imp.get("warnings") or []]
     return {"present": bool(summary or rows or figs), "summary": summary, "from_truth": [],
+            "import_rows": import_rows, "import_warnings": import_warnings,
             "columns": columns, "segments": rows, "segment_source": "metrics.json",
             "segment_filled": [], "figures": figs, "missing": _absent_for(run, "truth.npz")}
 

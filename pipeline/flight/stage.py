@@ -46,7 +46,10 @@ def record_of(traj: Trajectory, scn=None, written: tuple[str, ...] = ()) -> Trut
     and sample rate label the figures; without it, the trajectory's own)."""
     kinds = {s.name: s.type for s in scn.segments} if scn is not None else {}
     rate = scn.sample_rate_hz if scn is not None else 1.0 / traj.dt_s
-    return TruthRecord(traj, flight_metrics(traj, kinds, rate), written)
+    fm = flight_metrics(traj, kinds, rate)
+    if "import" in traj.meta:  # a recorded flight: how it was imported (warnings, quality)
+        fm["import"] = traj.meta["import"]
+    return TruthRecord(traj, fm, written)
 
 
 def flight_metrics(traj: Trajectory, kinds: dict[str, str], sample_rate_hz: float) -> dict:

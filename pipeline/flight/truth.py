@@ -16,10 +16,13 @@ from pipeline.usererror import UserError
 SOURCES = {
     "jsbsim": "pipeline.flight.jsbsim_flight:fly",
     "stationary": "pipeline.flight.truth:fly_stationary",
+    "log": "pipeline.flight.recorded:fly",
 }
 
 
 def source_of(scn: Scenario) -> str:
+    if scn.is_recorded:
+        return "log"
     return "stationary" if scn.is_stationary else "jsbsim"
 
 

@@ -1,0 +1,19 @@
+"""Truth source ``log``: a recorded flight (``[truth] log``) imported as ``inspipe import`` does
+(:func:`pipeline.io.importers.import_log`), with the scenario's import options."""
+from __future__ import annotations
+
+from pipeline.flight.trajectory import Trajectory, replace
+from pipeline.scenario import Scenario
+
+
+def fly(scn: Scenario, progress=None) -> Trajectory:
+    from pipeline.io.fit import FitOptions
+    from pipeline.io.importers import import_log
+
+    t = scn.truth
+    res = import_log(t["log"], FitOptions(rate_hz=t["rate_hz"], max_gap_s=t["max_gap_s"], segment=t["segment"]))
+    traj = res.trajectory
+    meta = dict(traj.meta)
+    meta["import"] = {"kind": res.kind, **{k: v for k, v in res.report.items() if k != "quality"},
+                      **({"quality": res.report["quality"]} if "quality" in res.report else {})}
+    return replace(traj, meta=meta)

@@ -1,0 +1,71 @@
+"""``inspipe run`` on a recorded flight: a scenario whose ``[truth] log`` names the flight (the
+bundled ArduPilot SITL tlog, our own truth.npz), the whole job on it, and bad ``[truth]`` input as
+one line, exit 2, before any work."""
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+
+from tests.conftest import REPO
+
+SITL = REPO / "tests" / "data" / "ardupilot_sitl_copter.tlog"
+
+
+def _scenario(tmp_path, body: str):
+    p = tmp_path / "recorded.toml"
+    p.write_text(body, encoding="utf-8")
+    return p
+
+
+def test_run_on_a_third_party_tlog_writes_a_complete_run(tmp_path, cli):
+    shutil.copy(SITL, tmp_path / "flight.tlog")
+    scn = _scenario(tmp_path, 'name = "sitl"\n[truth]\nlog = "flight.tlog"\n[ins]\nruns = 20\n')
+    out = tmp_path / "run"
+    r = cli("run", str(scn), "-o", str(out), "-q")
+    assert r.returncode == 0, r.stderr
+    man = json.loads((out / "run.json").read_text())
+    assert all(man["stages"][s] == "done" for s in ("truth", "covariance", "montecarlo", "exports", "report"))
+    m = json.loads((out / "metrics.json").read_text())
+    imp = m["flight"]["import"]
+    assert imp["kind"] == "tlog_fit" and isinstance(imp["warnings"], list)
+    # the fit's accuracy against the simulator's own state, as the importer measured it
+    assert imp["simstate"]["horizontal_position_rms_m"] < 0.5
+    assert m["aircraft"] == "recorded" and m["flight"]["duration_s"] > 120
+    assert (out / "report.pdf").is_file() and (out / "flight.mcap").is_file()
+    import pypdf
+
+    text = " ".join(p.extract_text() for p in pypdf.PdfReader(out / "report.pdf").pages)
+    assert "how it was imported" in text
+    # the stored scenario names the log absolutely, so the run directory stands on its own
+    assert str((tmp_path / "flight.tlog").resolve()) in (out / "scenario.toml").read_text()
+
+
+def test_run_on_our_own_truth_file(tmp_path, cli):
+    fly = cli("fly", "c172p_pattern", "-o", str(tmp_path / "flown"), "-q")
+    assert fly.returncode == 0, fly.stderr
+    scn = _scenario(tmp_path, f'[truth]\nlog = "{tmp_path / "flown" / "truth.npz"}"\n'
+                              '[ins]\nruns = 10\n[outputs]\nreport = false\ntlog = false\nmcap = false\n')
+    r = cli("run", str(scn), "-o", str(tmp_path / "run"), "-q")
+    assert r.returncode == 0, r.stderr
+    a = json.loads((tmp_path / "flown" / "metrics.json").read_text())["flight"]
+    b = json.loads((tmp_path / "run" / "metrics.json").read_text())["flight"]
+    assert b["duration_s"] == a["duration_s"] and b["max_load_factor_g"] == a["max_load_factor_g"]
+
+
+@pytest.mark.parametrize("body,needle", [
+    ('[truth]\nlog = "nowhere.tlog"\n', "no such log file"),
+    ('aircraft = "c172p"\n[truth]\nlog = "flight.tlog"\n', "takes no aircraft"),
+    ('[truth]\nlog = "flight.tlog"\nmax_gap = 3\n', "did you mean 'max_gap_s'"),
+    ('[truth]\nlog = "flight.tlog"\nrate_hz = 0\n', "rate_hz"),
+    ('[truth]\n', "log"),
+])
+def test_bad_truth_section_is_one_line_exit_2_before_any_work(tmp_path, cli, body, needle):
+    shutil.copy(SITL, tmp_path / "flight.tlog")
+    scn = _scenario(tmp_path, body)
+    out = tmp_path / "run"
+    r = cli("run", str(scn), "-o", str(out), "-q")
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and needle in lines[0] and "recorded.toml" in lines[0], lines
+    assert not out.exists()
