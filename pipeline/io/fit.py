@@ -271,6 +271,20 @@ def fit_tlog(msgs: TlogMessages, options: FitOptions = FitOptions()) -> FitResul
                             f"t_boot = {tg[jumps[0]]:.1f} s): kept the consistent span "
                             f"{tg[keep][0]:.1f}-{tg[keep][-1]:.1f} s")
             tg, lat_deg, lon_deg, alt_m, vel = tg[keep], lat_deg[keep], lon_deg[keep], alt_m[keep], vel[keep]
+    traj, report, t0 = fit_samples(tg, lat_deg, lon_deg, alt_m, vel, ta, eul, rates, options, where,
+                                   quality, warnings, {"kind": "imported_tlog", "sysid": int(sysid)})
+    simstate = compare_simstate(msgs, sysid, traj, t0)
+    if simstate:
+        report["simstate"] = simstate
+    return FitResult(traj, report)
+
+
+def fit_samples(tg, lat_deg, lon_deg, alt_m, vel, ta, eul, rates, options: FitOptions, where: str,
+                quality: dict, warnings: list, meta: dict):
+    """The fit of any recorded flight, once its samples are on one clock (s), sorted and valid:
+    positions ``lat_deg, lon_deg, alt_m (N,)`` with NED velocities ``vel (N,3)`` at ``tg``;
+    Euler angles ``eul (M,3)`` (rad) with gyro rates ``rates (M,3)`` (rad/s, or None) at ``ta``.
+    Returns ``(trajectory, report, t0)`` (``t0``: the clock at the trajectory's t = 0)."""
     t0, t1 = max(tg[0], ta[0]), min(tg[-1], ta[-1])
     if t1 - t0 < options.min_duration_s:
         raise UserError(f"position and attitude overlap for only {max(t1 - t0, 0):.1f} s (need "
@@ -306,7 +320,7 @@ def fit_tlog(msgs: TlogMessages, options: FitOptions = FitOptions()) -> FitResul
     p, v, acc = spline(t_out), spline(t_out, 1), spline(t_out, 2)
 
     un = np.unwrap(eul, axis=0)
-    if options.use_rates:
+    if options.use_rates and rates is not None:
         # logged rates are gyro rates omega_ib_b: remove Earth and transport rate to get omega_nb_b
         lat_a = np.interp(ta, tg, lat)
         v_a = np.column_stack([np.interp(ta, tg, vel[:, i]) for i in range(3)])
@@ -327,7 +341,7 @@ def fit_tlog(msgs: TlogMessages, options: FitOptions = FitOptions()) -> FitResul
                         "(before the EKF origin?); pick a segment or trim the log", where)
     traj = trajectory_from_kinematics(
         t_out - t0, origin, p, v, acc, e_out, ed_out, segment_names=("recorded",),
-        meta={"kind": "imported_tlog", "source": where, "sysid": int(sysid),
+        meta={**meta, "source": where,
               "t0_boot_s": float(t0), "rate_hz": options.rate_hz, "fit": options.__dict__.copy(),
               "alt_reference": "GLOBAL_POSITION_INT.alt (MSL) taken as ellipsoidal height",
               "import_quality": {**quality, "warnings": list(warnings)}})
@@ -338,17 +352,14 @@ def fit_tlog(msgs: TlogMessages, options: FitOptions = FitOptions()) -> FitResul
     res_v = spline(tg[ig], 1) - v0[ig]
     ia = (ta >= t0) & (ta <= t1)
     report = {
-        "sysid": int(sysid), "duration_s": float(t1 - t0), "output_rate_hz": options.rate_hz,
+        **{k: v for k, v in meta.items() if k != "kind"}, "duration_s": float(t1 - t0), "output_rate_hz": options.rate_hz,
         "position_rate_hz": float(1 / dt_g), "attitude_rate_hz": float(1 / dt_a),
         "residual_pos_rms_m": float(np.sqrt(np.mean(res_p ** 2))),
         "residual_vel_rms_mps": float(np.sqrt(np.mean(res_v ** 2))),
         "residual_att_max_rad": float(np.abs(att(ta[ia]) - un[ia]).max()) if ia.any() else 0.0,
         "quality": quality, "warnings": warnings,
     }
-    simstate = compare_simstate(msgs, sysid, traj, t0)
-    if simstate:
-        report["simstate"] = simstate
-    return FitResult(traj, report)
+    return traj, report, t0
 
 
 # ----------------------------------------------------------------------------- accuracy

@@ -64,6 +64,16 @@ def import_log(path: str | os.PathLike, fit_options: FitOptions | None = None) -
         return ImportResult(read_csv(path), "csv")
     if suffix == ".mcap":
         return ImportResult(read_own_mcap(path), "mcap")
+    if suffix == ".ulg":
+        from pipeline.io.ulog import fit_ulog
+
+        res = fit_ulog(path, fit_options or FitOptions())
+        return ImportResult(res.trajectory, "ulog_fit", res.report)
+    if suffix == ".bin":
+        from pipeline.io.dataflash import fit_dataflash
+
+        res = fit_dataflash(path, fit_options or FitOptions())
+        return ImportResult(res.trajectory, "dataflash_fit", res.report)
     msgs = read_tlog(path, TLOG_TYPES, strict=False)  # third-party logs: read as pymavlink would
     if is_own_tlog(msgs):
         repaired = {k: v for k, v in msgs.notes.items() if v}
