@@ -96,7 +96,7 @@ class RunDir:
         return atomic_write_json(self.path / MANIFEST, manifest)
 
 
-_RUN_FILES = {"scenario.toml", "metrics.json", "truth.csv", "flight.tlog", "flight.mcap", "foxglove_layout.json",
+_RUN_FILES = {"scenario.toml", "metrics.json", "truth.csv", "imu.csv", "flight.tlog", "flight.mcap", "foxglove_layout.json",
               "report.html", "report.pdf", "report_assets", MANIFEST}
 
 

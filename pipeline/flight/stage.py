@@ -16,6 +16,7 @@ from pipeline.flight.truth import make_truth
 from pipeline.record import Record
 
 CSV_NAME = "truth.csv"
+IMU_CSV_NAME = "imu.csv"
 
 
 @dataclass(frozen=True, eq=False)
@@ -35,9 +36,14 @@ def run(cfg, inputs, out: Path | None = None, progress=None) -> TruthRecord:
     scn = cfg.scenario
     traj = make_truth(scn, progress=progress, source=cfg.truth_source)
     written = ()
-    if cfg.outputs.csv and out is not None:
+    if cfg.outputs.csv and out is not None:  # the truth and its consistent IMU (pipeline.io.imu_csv)
+        from pipeline.ins.imu import synthesize
+        from pipeline.io.imu_csv import write_imu_csv
+
         traj.to_csv(Path(out) / CSV_NAME)
-        written = (CSV_NAME,)
+        write_imu_csv(synthesize(traj, cfg.ins.imu_rate_hz, where=f"{cfg.ins.where}.imu_rate_hz"),
+                      Path(out) / IMU_CSV_NAME)
+        written = (CSV_NAME, IMU_CSV_NAME)
     return record_of(traj, scn, written)
 
 
