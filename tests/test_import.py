@@ -274,3 +274,31 @@ def test_the_pipeline_runs_on_the_imported_sitl_flight(sitl):
     h, _ = replica.position_error_m(out.err, inc.truth, 50)
     # a consistent truth closes to the integration error (0.1 mm measured); 1 mm after 127 s
     assert np.all(out.alive) and h.max() < 1e-3
+
+
+def test_sitl_accuracy_measured_by_the_importer_and_independently(sitl):
+    """The importer's SIMSTATE check (each sample aligned by its neighbouring ATTITUDE frame)
+    against the same figure computed here another way: the host-stamp → boot-time map fitted by
+    least squares to the ATTITUDE frames of a 20 s window around each SIMSTATE sample, the
+    horizontal difference on a spherical Earth; the two agree within 20 %."""
+    msgs, res = sitl
+    mine = res.report["simstate"]["horizontal_position_rms_m"]
+    a = msgs.get(1, "ATTITUDE")
+    s = msgs.get(1, "SIMSTATE")
+    t = res.trajectory
+    th_a, tb_a = a["_t_us"] * 1e-6, a["time_boot_ms"] * 1e-3
+    th_s = s["_t_us"] * 1e-6
+    tb_s = np.empty(len(th_s))
+    for i, th in enumerate(th_s):
+        w = np.abs(th_a - th) < 10.0
+        slope, icpt = np.polyfit(th_a[w] - th, tb_a[w], 1)
+        tb_s[i] = icpt
+    rel = tb_s - t.meta["t0_boot_s"]
+    ok = (rel >= t.t_s[0]) & (rel <= t.t_s[-1])
+    lat_s, lon_s = np.radians(s["lat"][ok] * 1e-7), np.radians(s["lng"][ok] * 1e-7)
+    R = 6371000.0
+    dn = (np.interp(rel[ok], t.t_s, t.lat_rad) - lat_s) * R
+    de = (np.interp(rel[ok], t.t_s, t.lon_rad) - lon_s) * R * np.cos(lat_s)
+    theirs = float(np.sqrt(np.mean(dn ** 2 + de ** 2)))
+    assert ok.sum() > 400
+    assert abs(mine - theirs) <= 0.2 * max(mine, theirs), (mine, theirs)

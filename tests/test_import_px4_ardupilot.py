@@ -50,7 +50,7 @@ def test_ulog_fit_against_its_ground_truth_two_ways():
     assert ok.sum() >= 10 and theirs > 0
     assert abs(mine - theirs) <= 0.2 * max(mine, theirs), (mine, theirs)
     assert res.report["groundtruth"]["roll_pitch_rms_deg"] < 1.0  # the quaternion convention is right
-    assert res.report["recorded_imu"]["rate_hz"] > 100
+    assert res.report["recorded_imu"]["rate_hz"] > 100 and res.recorded_imu is not None
 
 
 def test_ulog_of_a_short_hop_fits_a_consistent_truth():
@@ -101,3 +101,25 @@ def test_inspipe_run_on_a_ulog_and_a_real_dataflash_flight(tmp_path, cli, log):
     assert man["stages"]["report"] == "done" and (out / "report.pdf").is_file()
     m = json.loads((out / "metrics.json").read_text())
     assert m["flight"]["import"]["kind"] in ("ulog_fit", "dataflash_fit")
+
+
+@pytest.mark.parametrize("log,f_rms,f_mean", [
+    (REPO / "tests" / "data" / "ardupilot_sitl_copter.tlog", 0.2, 0.05),  # simulated sensors: the fit's own error
+    (EV_ULOG, 0.2, 0.05),
+    (PLANE, 2.5, 0.6),  # a real airframe: engine vibration (RMS), sensor biases (mean)
+], ids=["tlog_scaled_imu2", "ulog_sensor_combined", "dataflash_real_plane"])
+def test_recorded_imu_kept_in_si_body_axes_agrees_with_the_fitted_truth(log, f_rms, f_mean):
+    """The log's own IMU, kept beside the truth (SI, FRD body axes, the truth's clock): its
+    specific force and rates agree with those the fitted truth implies (a second method: the
+    recorded sensors against the fitted kinematics); a units or axes mistake would be off by
+    g-sized amounts or flip signs."""
+    res = import_log(log)
+    imu, t = res.recorded_imu, res.trajectory
+    assert imu is not None and len(imu["t_s"]) > 200 and 0 <= imu["t_s"][0] and imu["t_s"][-1] <= t.t_s[-1]
+    f_fit = np.column_stack([np.interp(imu["t_s"], t.t_s, t.f_ib_b[:, i]) for i in range(3)])
+    w_fit = np.column_stack([np.interp(imu["t_s"], t.t_s, t.omega_ib_b[:, i]) for i in range(3)])
+    df, dw = imu["f_ib_b"] - f_fit, imu["omega_ib_b"] - w_fit
+    assert np.all(np.sqrt(np.mean(df ** 2, axis=0)) < f_rms), np.sqrt(np.mean(df ** 2, axis=0))
+    assert np.all(np.abs(df.mean(axis=0)) < f_mean), df.mean(axis=0)
+    assert np.all(np.sqrt(np.mean(dw ** 2, axis=0)) < 0.03), np.sqrt(np.mean(dw ** 2, axis=0))
+    assert res.report["recorded_imu"]["axes"] == "FRD body"

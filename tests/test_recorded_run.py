@@ -69,3 +69,16 @@ def test_bad_truth_section_is_one_line_exit_2_before_any_work(tmp_path, cli, bod
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 2 and len(lines) == 1 and needle in lines[0] and "recorded.toml" in lines[0], lines
     assert not out.exists()
+
+
+def test_a_campaign_may_list_recorded_flights(tmp_path):
+    """A campaign over a recorded scenario: every point of its matrix planned and resolved."""
+    from pipeline.campaign import spec
+
+    shutil.copy(SITL, tmp_path / "flight.tlog")
+    _scenario(tmp_path, '[truth]\nlog = "flight.tlog"\n')
+    camp = spec.parse_text('scenarios = ["recorded.toml"]\n[matrix]\n"imu.grade" = ["navigation", "tactical"]\n',
+                           str(tmp_path / "camp.toml"), cwd=tmp_path)
+    tasks = spec.plan(camp, tmp_path / "out", code="test")
+    assert len(tasks) == 2 and all(t.scenario.is_recorded for t in tasks)
+    assert {t.scenario.section("imu")["grade"] for t in tasks} == {"navigation", "tactical"}

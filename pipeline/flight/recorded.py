@@ -1,12 +1,13 @@
 """Truth source ``log``: a recorded flight (``[truth] log``) imported as ``inspipe import`` does
-(:func:`pipeline.io.importers.import_log`), with the scenario's import options."""
+(:func:`pipeline.io.importers.import_log`), with the scenario's import options; the log's own
+IMU, when it has one, goes beside the truth as ``recorded_imu.npz``."""
 from __future__ import annotations
 
 from pipeline.flight.trajectory import Trajectory, replace
 from pipeline.scenario import Scenario
 
 
-def fly(scn: Scenario, progress=None) -> Trajectory:
+def fly(scn: Scenario, progress=None) -> tuple[Trajectory, dict]:
     from pipeline.io.fit import FitOptions
     from pipeline.io.importers import import_log
 
@@ -16,4 +17,5 @@ def fly(scn: Scenario, progress=None) -> Trajectory:
     meta = dict(traj.meta)
     meta["import"] = {"kind": res.kind, **{k: v for k, v in res.report.items() if k != "quality"},
                       **({"quality": res.report["quality"]} if "quality" in res.report else {})}
-    return replace(traj, meta=meta)
+    extras = {"recorded_imu.npz": res.recorded_imu} if res.recorded_imu is not None else {}
+    return replace(traj, meta=meta), extras

@@ -12,7 +12,7 @@ import numpy as np
 
 from pipeline.earth import G0_MPS2
 from pipeline.flight.trajectory import Trajectory
-from pipeline.flight.truth import make_truth
+from pipeline.flight.truth import fly_with_extras
 from pipeline.record import Record
 
 CSV_NAME = "truth.csv"
@@ -24,17 +24,18 @@ class TruthRecord(Record):
     traj: Trajectory
     flight: dict
     written: tuple[str, ...] = ()
+    extras: dict = None  # further arrays of the truth source (recorded_imu.npz)
 
     def metrics(self) -> dict:
         return {"flight": self.flight}
 
     def arrays(self) -> dict:
-        return {"truth.npz": self.traj.npz_arrays()}
+        return {"truth.npz": self.traj.npz_arrays(), **(self.extras or {})}
 
 
 def run(cfg, inputs, out: Path | None = None, progress=None) -> TruthRecord:
     scn = cfg.scenario
-    traj = make_truth(scn, progress=progress, source=cfg.truth_source)
+    traj, extras = fly_with_extras(scn, progress=progress, source=cfg.truth_source)
     written = ()
     if cfg.outputs.csv and out is not None:  # the truth and its consistent IMU (pipeline.io.imu_csv)
         from pipeline.ins.imu import synthesize
@@ -44,10 +45,10 @@ def run(cfg, inputs, out: Path | None = None, progress=None) -> TruthRecord:
         write_imu_csv(synthesize(traj, cfg.ins.imu_rate_hz, where=f"{cfg.ins.where}.imu_rate_hz"),
                       Path(out) / IMU_CSV_NAME)
         written = (CSV_NAME, IMU_CSV_NAME)
-    return record_of(traj, scn, written)
+    return record_of(traj, scn, written, extras)
 
 
-def record_of(traj: Trajectory, scn=None, written: tuple[str, ...] = ()) -> TruthRecord:
+def record_of(traj: Trajectory, scn=None, written: tuple[str, ...] = (), extras: dict | None = None) -> TruthRecord:
     """The truth record of a trajectory flown (or loaded) for scenario ``scn`` (its segment types
     and sample rate label the figures; without it, the trajectory's own)."""
     kinds = {s.name: s.type for s in scn.segments} if scn is not None else {}
@@ -55,7 +56,7 @@ def record_of(traj: Trajectory, scn=None, written: tuple[str, ...] = ()) -> Trut
     fm = flight_metrics(traj, kinds, rate)
     if "import" in traj.meta:  # a recorded flight: how it was imported (warnings, quality)
         fm["import"] = traj.meta["import"]
-    return TruthRecord(traj, fm, written)
+    return TruthRecord(traj, fm, written, extras or {})
 
 
 def flight_metrics(traj: Trajectory, kinds: dict[str, str], sample_rate_hz: float) -> dict:

@@ -1,8 +1,9 @@
 """Truth sources: what flies a scenario into a :class:`~pipeline.flight.trajectory.Trajectory`.
 
-:data:`SOURCES` declares each (name → ``"module:function"``, the function ``f(scn, progress)``);
-:attr:`pipeline.config.RunConfig.truth_source` picks one.  A new truth source (a recorded log,
-say) is a module with such a function plus one entry here.
+:data:`SOURCES` declares each (name → ``"module:function"``, the function ``f(scn, progress)``
+returning the trajectory, or ``(trajectory, extras)`` with ``extras`` ``{file name: arrays}`` the
+truth stage also writes, e.g. a recorded flight's own IMU); :attr:`pipeline.config.RunConfig.truth_source`
+picks one.  A new truth source is a module with such a function plus one entry here.
 """
 from __future__ import annotations
 
@@ -28,8 +29,14 @@ def source_of(scn: Scenario) -> str:
 
 def make_truth(scn: Scenario, progress=None, source: str | None = None) -> Trajectory:
     """The truth record of ``scn`` from its truth source (``source``, default: by the scenario)."""
+    return fly_with_extras(scn, progress, source)[0]
+
+
+def fly_with_extras(scn: Scenario, progress=None, source: str | None = None) -> tuple[Trajectory, dict]:
+    """``(trajectory, extras)`` of ``scn`` (``extras``: ``{}`` for sources without any)."""
     module, func = SOURCES[source or source_of(scn)].split(":")
-    return getattr(importlib.import_module(module), func)(scn, progress=progress)
+    got = getattr(importlib.import_module(module), func)(scn, progress=progress)
+    return got if isinstance(got, tuple) else (got, {})
 
 
 def fly_stationary(scn: Scenario, progress=None) -> Trajectory:

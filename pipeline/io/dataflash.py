@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.io.fit import FitOptions, FitResult, fit_samples
+from pipeline.io.fit import FitOptions, FitResult, fit_samples, recorded_imu_arrays
 from pipeline.usererror import UserError
 
 TYPES = ("GPS", "ATT", "IMU")
@@ -88,15 +88,20 @@ def fit_dataflash(path: str | Path, options: FitOptions = FitOptions()) -> FitRe
         ti = _boot_s(msgs["IMU"], "IMU")
         oi = np.argsort(ti, kind="stable")
         rates = np.column_stack([np.interp(ta, ti[oi], msgs["IMU"][k][oi]) for k in ("GyrX", "GyrY", "GyrZ")])
-        quality["recorded_imu"] = {"type": "IMU", "samples": int(len(ti)),
-                                   "rate_hz": float(1.0 / np.median(np.diff(ti[oi]))),
-                                   "units": "GyrX..Z rad/s, AccX..Z m/s^2, FRD body axes"}
+        imu_info = {"source": "IMU", "samples": int(len(ti)), "rate_hz": float(1.0 / np.median(np.diff(ti[oi]))),
+                    "units": "GyrX..Z rad/s, AccX..Z m/s^2", "axes": "FRD body"}
     oa = np.argsort(ta, kind="stable")
     ta, eul = ta[oa], eul[oa]
     rates = rates[oa] if rates is not None else None
     keep = np.concatenate([[True], np.diff(ta) > 0])
     ta, eul = ta[keep], eul[keep]
     rates = rates[keep] if rates is not None else None
-    traj, report, _ = fit_samples(tg, lat, lon, alt, vel, ta, eul, rates, options, where, quality, warnings,
-                                  {"kind": "imported_dataflash"})
-    return FitResult(traj, report)
+    traj, report, t0 = fit_samples(tg, lat, lon, alt, vel, ta, eul, rates, options, where, quality, warnings,
+                                   {"kind": "imported_dataflash"})
+    imu = None
+    if "IMU" in msgs:
+        d = msgs["IMU"]
+        imu = recorded_imu_arrays(_boot_s(d, "IMU"), np.column_stack([d[k] for k in ("GyrX", "GyrY", "GyrZ")]),
+                                  np.column_stack([d[k] for k in ("AccX", "AccY", "AccZ")]), t0, traj.duration_s, "IMU")
+        report["recorded_imu"] = {**imu_info, "samples": int(len(imu["t_s"]))}
+    return FitResult(traj, report, imu)

@@ -75,6 +75,19 @@ class FitResult:
 
     trajectory: Trajectory
     report: dict = field(default_factory=dict)
+    recorded_imu: dict | None = None  # the log's own IMU (see recorded_imu_arrays)
+
+
+def recorded_imu_arrays(t_boot_s, omega_ib_b, f_ib_b, t0_boot_s: float, duration_s: float, source: str) -> dict:
+    """The log's own IMU on the truth's clock: ``t_s (K,)`` s from the truth's start (samples
+    inside the truth only), ``omega_ib_b (K,3)`` rad/s and ``f_ib_b (K,3)`` m/s² in the
+    autopilot's body axes (x forward, y right, z down), as logged (no calibration applied);
+    ``source`` names the message/topic.  Written as ``recorded_imu.npz`` by the truth stage."""
+    t = np.asarray(t_boot_s, float) - t0_boot_s
+    order = np.argsort(t, kind="stable")
+    t, w, f = t[order], np.asarray(omega_ib_b, float)[order], np.asarray(f_ib_b, float)[order]
+    keep = (t >= 0.0) & (t <= duration_s)
+    return {"t_s": t[keep], "omega_ib_b": w[keep], "f_ib_b": f[keep], "source": np.array(source)}
 
 
 # ----------------------------------------------------------------------------- spline fit
@@ -276,7 +289,28 @@ def fit_tlog(msgs: TlogMessages, options: FitOptions = FitOptions()) -> FitResul
     simstate = compare_simstate(msgs, sysid, traj, t0)
     if simstate:
         report["simstate"] = simstate
-    return FitResult(traj, report)
+    return FitResult(traj, report, _tlog_imu(msgs, sysid, t0, traj.duration_s, report))
+
+
+def _tlog_imu(msgs: TlogMessages, sysid: int, t0: float, duration_s: float, report: dict) -> dict | None:
+    """The vehicle's own IMU from HIGHRES_IMU (SI, µs since boot) or SCALED_IMU / SCALED_IMU2
+    (mG, mrad/s, ms since boot), when the log has it."""
+    G = earth.G0_MPS2
+    for name, tkey, tscale, fs, ws in (("HIGHRES_IMU", "time_usec", 1e-6, 1.0, 1.0),
+                                       ("SCALED_IMU", "time_boot_ms", 1e-3, G * 1e-3, 1e-3),
+                                       ("SCALED_IMU2", "time_boot_ms", 1e-3, G * 1e-3, 1e-3)):
+        d = msgs.get(sysid, name)
+        if d is None or len(d["_t_us"]) < 10:
+            continue
+        arr = recorded_imu_arrays(d[tkey] * tscale, np.column_stack([d[f"{a}gyro"] for a in "xyz"]) * ws,
+                                  np.column_stack([d[f"{a}acc"] for a in "xyz"]) * fs, t0, duration_s, name)
+        if len(arr["t_s"]) < 10:
+            continue
+        report["recorded_imu"] = {"source": name, "samples": int(len(arr["t_s"])),
+                                  "rate_hz": float(1.0 / np.median(np.diff(arr["t_s"]))),
+                                  "units": "rad/s, m/s^2 (converted from the message's units)", "axes": "FRD body"}
+        return arr
+    return None
 
 
 def fit_samples(tg, lat_deg, lon_deg, alt_m, vel, ta, eul, rates, options: FitOptions, where: str,

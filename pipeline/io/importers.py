@@ -34,7 +34,7 @@ from pipeline.io.tlog_read import TlogMessages, read_tlog
 from pipeline.usererror import UserError
 
 TLOG_TYPES = ("GLOBAL_POSITION_INT", "ATTITUDE", "SIM_STATE", "SIMSTATE", "SYSTEM_TIME",
-              "LOCAL_POSITION_NED", "GPS_RAW_INT")
+              "LOCAL_POSITION_NED", "GPS_RAW_INT", "HIGHRES_IMU", "SCALED_IMU", "SCALED_IMU2")
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,8 +42,9 @@ class ImportResult:
     """The imported truth, what kind of source it was, and a JSON-able report."""
 
     trajectory: Trajectory
-    kind: str  # "npz" | "csv" | "mcap" | "tlog" | "tlog_fit"
+    kind: str  # "npz" | "csv" | "mcap" | "tlog" | "tlog_fit" | "ulog_fit" | "dataflash_fit"
     report: dict = field(default_factory=dict)
+    recorded_imu: dict | None = None  # the log's own IMU (pipeline.io.fit.recorded_imu_arrays)
 
     def to_metrics(self) -> dict:
         return {"kind": self.kind, "samples": len(self.trajectory),
@@ -68,12 +69,12 @@ def import_log(path: str | os.PathLike, fit_options: FitOptions | None = None) -
         from pipeline.io.ulog import fit_ulog
 
         res = fit_ulog(path, fit_options or FitOptions())
-        return ImportResult(res.trajectory, "ulog_fit", res.report)
+        return ImportResult(res.trajectory, "ulog_fit", res.report, res.recorded_imu)
     if suffix == ".bin":
         from pipeline.io.dataflash import fit_dataflash
 
         res = fit_dataflash(path, fit_options or FitOptions())
-        return ImportResult(res.trajectory, "dataflash_fit", res.report)
+        return ImportResult(res.trajectory, "dataflash_fit", res.report, res.recorded_imu)
     msgs = read_tlog(path, TLOG_TYPES, strict=False)  # third-party logs: read as pymavlink would
     if is_own_tlog(msgs):
         repaired = {k: v for k, v in msgs.notes.items() if v}
@@ -82,7 +83,7 @@ def import_log(path: str | os.PathLike, fit_options: FitOptions | None = None) -
             raise UserError(f"damaged inspipe tlog ({repaired})", str(path))
         return ImportResult(own_tlog_to_trajectory(msgs), "tlog")
     res = fit_tlog(msgs, fit_options or FitOptions())
-    return ImportResult(res.trajectory, "tlog_fit", res.report)
+    return ImportResult(res.trajectory, "tlog_fit", res.report, res.recorded_imu)
 
 
 # ----------------------------------------------------------------------------- CSV

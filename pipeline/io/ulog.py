@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import earth
-from pipeline.io.fit import FitOptions, FitResult, fit_samples
+from pipeline.io.fit import FitOptions, FitResult, fit_samples, recorded_imu_arrays
 from pipeline.usererror import UserError
 
 MIN_SAMPLES = 10
@@ -104,14 +104,18 @@ def fit_ulog(path: str | Path, options: FitOptions = FitOptions()) -> FitResult:
     tg, lat, lon, alt, vel = tg[order], lat[order], lon[order], alt[order], vel[order]
     traj, report, t0 = fit_samples(tg, lat, lon, alt, vel, ta, eul, rates, options, where, quality, warnings,
                                    {"kind": "imported_ulog"})
+    imu = None
     if sc is not None:
-        report["recorded_imu"] = {"topic": "sensor_combined", "samples": int(len(sc["timestamp"])),
+        imu = recorded_imu_arrays(sc["timestamp"] * 1e-6, np.column_stack([sc[f"gyro_rad[{i}]"] for i in range(3)]),
+                                  np.column_stack([sc[f"accelerometer_m_s2[{i}]"] for i in range(3)]), t0,
+                                  traj.duration_s, "sensor_combined")
+        report["recorded_imu"] = {"source": "sensor_combined", "samples": int(len(imu["t_s"])),
                                   "rate_hz": float(1e6 / np.median(np.diff(sc["timestamp"]))),
-                                  "units": "gyro_rad rad/s, accelerometer_m_s2 m/s^2, FRD body axes"}
+                                  "units": "gyro_rad rad/s, accelerometer_m_s2 m/s^2", "axes": "FRD body"}
     gt = compare_groundtruth(ulog, traj, t0)
     if gt:
         report["groundtruth"] = gt
-    return FitResult(traj, report)
+    return FitResult(traj, report, imu)
 
 
 def compare_groundtruth(ulog, traj, t0: float) -> dict:
