@@ -83,6 +83,17 @@ def headline(run, led: Ledger) -> list[dict]:
     return out
 
 
+#: (label, metrics.json key, unit) of the executive page's two tables
+EXEC_FLOWN = (("duration", "flight.duration_s", "s"), ("max load factor", "flight.max_load_factor_g", "g"),
+              ("min load factor", "flight.min_load_factor_g", "g"), ("max bank", "flight.max_bank_deg", "deg"),
+              ("max |V_down|", "flight.max_v_down_mps", "m/s"), ("max ground speed", "flight.max_speed_mps", "m/s"))
+EXEC_ANSWER = (("final horizontal σ (DRMS)", "covariance.sigma_h_m.final", "m"),
+               ("final CEP (50 %)", "covariance.cep_m.final", "m"),
+               ("radial drift rate, CEP basis", "scorecard.cep_rate.rate_nmi_h", "nmi/h"),
+               ("radial error rate, 95 %", "scorecard.r95_rate.rate_nmi_h", "nmi/h"),
+               ("final vertical σ", "covariance.sigma_v_m.final", "m"))
+
+
 def executive(run, led: Ledger) -> dict:
     """The executive page: what flew, which IMU, the answer (drift, dominant sources) and the
     verdicts (the standards scorecard, the model checks), every number from metrics.json."""
@@ -93,21 +104,8 @@ def executive(run, led: Ledger) -> dict:
         v = get(m, key)
         return None if v is None else {"label": label, "value": led.add(v, f"metrics.json: {key}"), "unit": unit}
 
-    flown = [r for r in (
-        row("duration", "flight.duration_s", "s"),
-        row("max load factor", "flight.max_load_factor_g", "g"),
-        row("min load factor", "flight.min_load_factor_g", "g"),
-        row("max bank", "flight.max_bank_deg", "deg"),
-        row("max |V_down|", "flight.max_v_down_mps", "m/s"),
-        row("max ground speed", "flight.max_speed_mps", "m/s"),
-    ) if r]
-    answer = [r for r in (
-        row("final horizontal σ (DRMS)", "covariance.sigma_h_m.final", "m"),
-        row("final CEP (50 %)", "covariance.cep_m.final", "m"),
-        row("radial drift rate, CEP basis", "scorecard.cep_rate.rate_nmi_h", "nmi/h"),
-        row("radial error rate, 95 %", "scorecard.r95_rate.rate_nmi_h", "nmi/h"),
-        row("final vertical σ", "covariance.sigma_v_m.final", "m"),
-    ) if r]
+    flown = [r for r in (row(*x) for x in EXEC_FLOWN) if r]
+    answer = [r for r in (row(*x) for x in EXEC_ANSWER) if r]
     contrib = get(m, "budget.metrics.sigma_h_m.contributions") or {}
     top = sorted(((k, v) for k, v in contrib.items() if isinstance(v, dict)),
                  key=lambda kv: -float(kv[1].get("share_final", 0.0)))[:3]

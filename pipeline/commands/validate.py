@@ -15,6 +15,8 @@ def run(args) -> int:
     for arg in args.scenario:
         scn = resolve_scenario(arg)
         config.resolve(scn)
-        print(f"{scn.path}: ok ({scn.aircraft}, {len(scn.segments)} segments)")
+        what = (f"recorded flight {scn.truth['log']}" if scn.is_recorded
+                else f"{scn.aircraft}, {len(scn.segments)} segments")
+        print(f"{scn.path}: ok ({what})")
     return 0
 
