@@ -17,6 +17,7 @@ import dataclasses
 from dataclasses import dataclass
 
 from pipeline import scenario as scenario_mod
+from pipeline.aided.config import AIDING_FIELDS, OUTAGE_FIELDS, AidingConfig, parse_aiding_section
 from pipeline.errors import imu_grades
 from pipeline.errors.sources import ErrorSources
 from pipeline.flight.truth import source_of
@@ -27,7 +28,7 @@ from pipeline.scenario import Scenario
 from pipeline.usererror import UserError
 
 #: the later-stage sections, in the order they are resolved (``[ins]`` needs ``[analysis]``)
-SECTIONS = ("imu", "analysis", "ins", "outputs")
+SECTIONS = ("imu", "analysis", "ins", "outputs", "aiding")
 assert set(SECTIONS) == set(scenario_mod.LATER_SECTIONS)
 
 
@@ -42,6 +43,7 @@ class RunConfig:
     analysis: AnalysisConfig
     ins: InsConfig
     outputs: OutputsConfig
+    aiding: AidingConfig | None = None  # [aiding]: GNSS-aided navigation (None: free inertial)
 
     @property
     def name(self) -> str:
@@ -68,8 +70,15 @@ def resolve(scn: Scenario) -> RunConfig:
         # (a recorded flight's rate is the log's, known once it is read)
         ins = dataclasses.replace(ins, imu_rate_hz=float(scn.sample_rate_hz))
     outputs = parse_outputs_section(scn.section("outputs"), where("outputs"))
+    aiding = parse_aiding_section(scn.section("aiding"), where("aiding"), tuple(s.name for s in scn.segments))
     _check_combinations(scn, ins, where)
-    return RunConfig(scn, sources, analysis, ins, outputs)
+    if aiding is not None and scn.is_stationary:
+        dur = _nominal_duration_s(scn)
+        for i, o in enumerate(aiding.outages):
+            if o.start_s is not None and o.start_s >= dur:
+                raise UserError(f"outage starts at {o.start_s:g} s, after the flight's {dur:g} s",
+                                f"{where('aiding')}.outage[{i}].start_s")
+    return RunConfig(scn, sources, analysis, ins, outputs, aiding)
 
 
 def _check_combinations(scn: Scenario, ins: InsConfig, where) -> None:
@@ -126,6 +135,10 @@ def markdown_reference() -> str:
         "same system unless the file says otherwise.", "",
         table(INS_FIELDS), "",
         "## `[outputs]` (optional): artifacts", "", table(OUTPUT_FIELDS), "",
+        "## `[aiding]` (optional): GNSS-aided navigation and its outages", "",
+        "Absent: free inertial. Present: the `aided` stage (closed-loop covariance of an error-state",
+        "Kalman filter on the same error model, outage statistics, closed-loop budget).", "",
+        table(AIDING_FIELDS), "", "### `[[aiding.outage]]`", "", table(OUTAGE_FIELDS), "",
     ])
 
 

@@ -127,7 +127,7 @@ SEGMENT_FIELDS = {k: {**_COMMON_SEGMENT, **v} for k, v in SEGMENT_FIELDS.items()
 MAX_SEGMENTS = 10000
 
 #: tables kept raw here and resolved by :mod:`pipeline.config`
-LATER_SECTIONS = ("imu", "ins", "analysis", "outputs")
+LATER_SECTIONS = ("imu", "ins", "analysis", "outputs", "aiding")
 
 
 @dataclass(frozen=True)

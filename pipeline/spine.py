@@ -47,6 +47,10 @@ def _no_budget(cfg: RunConfig) -> str | None:
     return None if cfg.analysis.budget else "analysis.budget = false"
 
 
+def _no_aiding(cfg: RunConfig) -> str | None:
+    return None if cfg.aiding is not None else "no [aiding] section (free inertial)"
+
+
 def _no_exports(cfg: RunConfig) -> str | None:
     e = cfg.outputs.exports
     return None if (e.tlog or e.mcap) else "outputs.tlog = false and outputs.mcap = false"
@@ -61,6 +65,8 @@ STAGES: tuple[Stage, ...] = (
           doc="error budget: each source propagated alone"),
     Stage("montecarlo", "pipeline.ins.stage:run", needs=("truth",), uses=("covariance",),
           doc="nonlinear replicas: closure, Monte Carlo, consistency with the covariance"),
+    Stage("aided", "pipeline.aided.stage:run", needs=("truth", "covariance"), skip=_no_aiding,
+          doc="GNSS-aided navigation: closed-loop covariance (LinCov) through the outages"),
     Stage("scorecard", "pipeline.model.standards:run", needs=("covariance",), uses=("montecarlo",),
           doc="radial error rates against the 0.8 nmi/h CEP and AC 25-4 2 nmi/h (95 %) lines"),
     Stage("exports", "pipeline.io.stage:run", needs=("truth",), uses=("covariance", "montecarlo"),

@@ -49,11 +49,12 @@ def render_run(run) -> Report:
     scen = S.scenario_section(run, led)
     fl = S.flight_section(run, led, figures["flight"])
     er = S.errors_section(run, led, figures["errors"], appendix)
+    ai = S.aided_section(run, led, figures["aided"])
     bu = S.budget_section(run, led, figures["budget"])
     ch = S.checks_section(run, led, figures["checks"], appendix)
     notes = S.model_notes(run)
     prov = S.provenance(run, led, report_versions())
-    figures = [*fl["figures"], *er["figures"], *bu["figures"], *ch["figures"]]
+    figures = [*fl["figures"], *er["figures"], *(ai.get("figures") or []), *bu["figures"], *ch["figures"]]
     fignum = {f.key: i + 1 for i, f in enumerate(figures)}
     sections = {"scenario": bool(scen["initial"] or scen["commanded"]), "flight": fl["present"],
                 "errors": er["present"], "budget": bu["present"], "checks": ch["present"],
@@ -61,12 +62,13 @@ def render_run(run) -> Report:
     # the model (states, frames, errata) before the results it explains
     toc = [("scenario", "Scenario", sections["scenario"]), ("flight", "Flight", fl["present"]),
            ("notes", "Model notes", True), ("errors", "Navigation errors", er["present"]),
+           *([("aided", "Aided navigation (GNSS outages)", True)] if ai["present"] else []),
            ("budget", "Error budget", bu["present"]), ("checks", "Model checks", ch["present"]),
            ("provenance", "Provenance", True)]
     imu_grade = next((r["value"] for r in scen["imu"] if r["key"] == "grade"), None)
     t2 = time.perf_counter()
     template = environment().get_template("run.html.j2")
-    ctx = dict(version=__version__, css=css(), x=exe, s=scen, f=fl, e=er, b=bu, c=ch, n=notes, prov=prov,
+    ctx = dict(version=__version__, css=css(), x=exe, ai=ai, s=scen, f=fl, e=er, b=bu, c=ch, n=notes, prov=prov,
                headline=head, absent=run.absent, toc=toc, fignum=fignum, imu_grade=imu_grade,
                built_utc=utc_now(), metrics_sha256=run.metrics_sha256 or "n/a")
     html = template.render(**ctx)

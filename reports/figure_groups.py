@@ -61,8 +61,17 @@ def checks(run) -> list:
     return [pe.mc_consistency(mc, mc_bounds(run.metrics))]
 
 
+def aided(run) -> list:
+    if run.aided is None:
+        return []
+    from reports import plots_errors as pe
+
+    return [pe.aided_sigma(run.aided)]
+
+
 #: group -> function of a RunData returning its figures (report order)
-GROUPS: dict[str, Callable] = {"flight": flight, "errors": errors, "budget": budget, "checks": checks}
+GROUPS: dict[str, Callable] = {"flight": flight, "errors": errors, "aided": aided, "budget": budget,
+                               "checks": checks}
 
 def render(run, groups=None) -> dict[str, list]:
     """``{group: [Fig, ...]}`` of ``groups`` (default: all)."""

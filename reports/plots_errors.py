@@ -236,3 +236,32 @@ def mc_consistency(mc: dict, bounds: tuple[float, float] | None) -> Fig:
     runs = int(np.asarray(mc.get("runs", 0)))
     return finish(fig, "mc_consistency", f"Monte Carlo consistency: sample σ of {runs} runs over the "
                   "covariance σ, per state" + (" (band = the check's bounds)." if bounds else "."))
+
+
+def aided_sigma(a: dict) -> Fig:
+    """Aided navigation: σ of the true horizontal error (LinCov) and the filter's own σ over
+    time, the 95 % radius, GNSS outages shaded, the RNP containment radii where they are near."""
+    t = np.asarray(a["t_s"], float)
+    fig = new_figure(3.6)
+    ax = fig.add_subplot()
+    for s0, d in zip(np.atleast_1d(a["outage_start_s"]), np.atleast_1d(a["outage_duration_s"])):
+        ax.axvspan(s0, s0 + d, color="#fde9d9", lw=0, zorder=0)
+    tt, y = _thin(t, np.asarray(a["r95_true_m"], float))
+    ax.plot(tt, y, lw=1.0, color="#d62728", label="95 % radius (true error)")
+    tt, y = _thin(t, np.asarray(a["sigma_h_true_m"], float))
+    ax.plot(tt, y, lw=1.2, color="k", label="σ horizontal, true error")
+    tt, y = _thin(t, np.asarray(a["sigma_h_filter_m"], float))
+    ax.plot(tt, y, lw=1.0, ls="--", color="#1f77b4", label="σ horizontal, filter's own")
+    top = float(np.nanmax(a["r95_true_m"])) if len(t) else 1.0
+    for lim, name in ((556.0, "RNP 0.3"), (1852.0, "RNP 1"), (3704.0, "RNP 2")):
+        if lim < 3 * top:
+            ax.axhline(lim, color="#999999", lw=0.7, ls=":")
+            ax.text(t[-1], lim, name, fontsize=6, ha="right", va="bottom", color="#666666")
+    ax.set_yscale("log")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("horizontal error (m)")
+    ax.grid(True, lw=0.3, which="both", alpha=0.5)
+    ax.margins(x=0)
+    ax.legend(fontsize=6, loc="upper left")
+    return finish(fig, "aided_sigma", "GNSS-aided navigation (closed-loop covariance): the true error's horizontal σ "
+                  "and 95 % radius and the filter's own σ; GNSS outages shaded.")

@@ -61,6 +61,7 @@ class RunData:
     cov: dict | None
     mc: dict | None
     budget: dict | None = None
+    aided: dict | None = None  # aided.npz of a run with [aiding] (no absence noted without it)
     absent: tuple[Absent, ...] = field(default_factory=tuple)
 
     @property
@@ -164,9 +165,15 @@ def load_run(run_dir: str | Path, manifest: dict | None = None) -> RunData:
             else:
                 budget = None
 
+    aided = None
+    if (path / "aided.npz").is_file():
+        try:
+            aided = _load_npz(path / "aided.npz")
+        except (ValueError, OSError) as exc:
+            absent.append(Absent("aided.npz", f"unreadable ({exc})", "the aided-navigation figure"))
     for key, loses in METRIC_SECTIONS:
         if metrics and key not in metrics:
             absent.append(Absent(f"metrics.json: {key}", _stage_reason(manifest, key, "not in metrics.json"), loses))
     return RunData(path=path, manifest=manifest, metrics=metrics, metrics_sha256=msha,
-                   scenario_text=text, scenario=scn, scenario_raw=scn_raw, traj=traj, cov=cov, mc=mc, budget=budget,
+                   scenario_text=text, scenario=scn, scenario_raw=scn_raw, traj=traj, cov=cov, mc=mc, budget=budget, aided=aided,
                    absent=tuple(absent))

@@ -311,6 +311,42 @@ def budget_section(run, led: Ledger, figs: list) -> dict:
             "figures": figs, "missing": _absent_for(run, "metrics.json: budget")}
 
 
+AIDED_COLUMNS = (("start", "start_s", "s"), ("duration", "duration_s", "s"),
+                 ("σ_h start", "sigma_horizontal_start_m", "m"), ("σ_h end", "sigma_horizontal_end_m", "m"),
+                 ("R95 end", "r95_horizontal_end_m", "m"), ("distance", "distance_flown_m", "m"),
+                 ("σ_h / distance", "error_percent_of_distance", "%"), ("to RNP 0.3", "time_to_rnp_0_3_s", "s"),
+                 ("to RNP 1", "time_to_rnp_1_s", "s"))
+
+
+def aided_section(run, led: Ledger, figs: list) -> dict:
+    """GNSS-aided navigation: the outage table, the closed-loop budget at the worst outage's end
+    (metrics.json aided), and the σ figure ``figs``."""
+    a = run.metrics.get("aided")
+    if not isinstance(a, dict):
+        return {"present": False}
+    rows = []
+    for i, o in enumerate(a.get("outages") or []):
+        cells = [led.add(o[k], f"metrics.json: aided.outages[{i}].{k}") if o.get(k) is not None else None
+                 for _, k, _ in AIDED_COLUMNS]
+        rows.append({"index": i + 1, "segment": fmt(o.get("segment")), "cells": cells})
+    b = a.get("budget_worst_outage_end") or {}
+    parts = sorted((b.get("parts") or {}).items(), key=lambda kv: -kv[1].get("share", 0.0))
+    budget_rows = [{"source": k, "share": led.add(100.0 * v["share"], f"100 × metrics.json: aided.budget_worst_outage_end"
+                                                                      f".parts[\"{k}\"].share")} for k, v in parts]
+    summary = [r for r in (
+        {"label": "GNSS updates", "unit": "", "value": led.add(a["updates"], "metrics.json: aided.updates")},
+        {"label": "RMS over the outages of their max σ_h", "unit": "m",
+         "value": led.add(a["outage_max_sigma_horizontal_rms_m"], "metrics.json: aided.outage_max_sigma_horizontal_rms_m")}
+        if a.get("outage_max_sigma_horizontal_rms_m") is not None else None,
+        {"label": "final σ_h (true error)", "unit": "m",
+         "value": led.add(a["sigma_horizontal_m"]["final"], "metrics.json: aided.sigma_horizontal_m.final")},
+    ) if r]
+    conf = a.get("config") or {}
+    return {"present": True, "summary": summary, "columns": [(l_, u) for l_, _, u in AIDED_COLUMNS], "rows": rows,
+            "budget": budget_rows, "budget_outage": (b.get("outage") + 1) if b.get("outage") is not None else None,
+            "filter": conf.get("filter_grade") or "the truth's own model", "figures": figs}
+
+
 def checks_section(run, led: Ledger, figs: list, appendix: Ledger | None = None) -> dict:
     """Checks table, the Monte Carlo σ-ratio table, the consistency figure ``figs``
     (:func:`reports.figure_groups.checks`), and the figures behind each check, key by key

@@ -40,7 +40,7 @@ def cli():
 
 
 def make_config(imu: dict | None = None, ins: dict | None = None, analysis: dict | None = None,
-                rate_hz: float = 50.0, duration_s: float = 60.0, path: str = "test.toml"):
+                rate_hz: float = 50.0, duration_s: float = 60.0, path: str = "test.toml", aiding: dict | None = None):
     """A resolved :class:`pipeline.config.RunConfig` with these sections, through the same path
     as a scenario file (TOML text → scenario → resolve); the flight part is a stationary hold at
     ``rate_hz`` (stages under test get their truth from the test)."""
@@ -51,7 +51,7 @@ def make_config(imu: dict | None = None, ins: dict | None = None, analysis: dict
     data = {"aircraft": "stationary", "initial": {"lat_deg": 45.0, "lon_deg": 7.0, "alt_m": 100.0},
             "simulation": {"rate_hz": rate_hz},
             "segment": [{"type": "hold", "duration_s": duration_s}]}
-    for name, table in (("imu", imu), ("ins", ins), ("analysis", analysis)):
+    for name, table in (("imu", imu), ("ins", ins), ("analysis", analysis), ("aiding", aiding)):
         if table is not None:
             data[name] = table
     return config.resolve(scenario.parse_text(tomli_w.dumps(data), path))

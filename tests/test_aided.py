@@ -1,0 +1,167 @@
+"""Aided navigation (LinCov of the closed-loop error-state filter): against the free-inertial
+covariance when the measurements carry no information, against the discrete Riccati equation's
+steady state at rest, against the closed-form growth through an outage at rest, the filter's own
+covariance against the true error's, the budget's parts against the total; bad [aiding] input."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg as sl
+
+from conftest import make_config
+from pipeline import UserError
+from pipeline.aided import lincov as lc
+from pipeline.aided.stage import schedule
+from pipeline.flight.stage import record_of
+from pipeline.flight.truth import make_truth
+from pipeline.spine import run_stage
+
+# noise on every state (Gauss-Markov biases, white noise): the Riccati equation is well posed
+NOISY = {"grade": "tactical", "gyro_bias_deg_h": 0.0, "accel_bias_ug": 0.0, "gyro_scale_factor_ppm": 0.0,
+         "accel_scale_factor_ppm": 0.0, "initial": {"position_sigma_m": 5.0, "velocity_sigma_mps": 0.1,
+                                                     "tilt_sigma_mrad": [0.5, 0.5, 2.0]}}
+
+
+def _setup(duration_s=600.0, imu=None, aiding=None, analysis=None, rate_hz=10.0):
+    cfg = make_config(imu=imu or NOISY, aiding=aiding or {"gnss_pos_sigma_m": 2.0}, rate_hz=rate_hz,
+                      duration_s=duration_s, analysis=analysis or {"states": 8})
+    truth = record_of(make_truth(cfg.scenario), cfg.scenario)
+    cov = run_stage("covariance", cfg, {"truth": truth})
+    return cfg, truth, cov
+
+
+def test_uninformative_measurements_give_the_free_inertial_covariance():
+    cfg, _, cov = _setup(300.0)
+    sm = cov.step_model
+    meas, counts = schedule(sm.t_s - sm.t_s[0], 1.0, [])
+    res = lc.run(sm, cfg.sources, cfg.sources, meas, counts, (1e9, 1e9, 1e9), 0.0)
+    free = cov.result.P_nav
+
+    def corr_err(a, b):  # differences in units of the σ products (summation order differs)
+        d = np.sqrt(np.einsum("kii,kjj->kij", b, b))
+        return float(np.max(np.abs(a - b) / np.where(d > 0, d, 1.0)))
+
+    assert corr_err(res.P_true, free) < 1e-9
+    # and a window covering the whole flight is the same as no GNSS at all
+    meas2, counts2 = schedule(sm.t_s - sm.t_s[0], 1.0, [{"start_s": 0.0, "duration_s": 1e9}])
+    assert not meas2.any()
+    res2 = lc.run(sm, cfg.sources, cfg.sources, meas2, counts2, (2.0, 2.0, 2.0), 0.0, budget=False)
+    assert corr_err(res2.P_true, free) < 1e-9
+
+
+def test_at_rest_the_filter_reaches_the_discrete_riccati_steady_state():
+    """At rest F is constant and GNSS comes every step: the stabilizing solution of the discrete
+    algebraic Riccati equation of (Φ, H, Q_d, R) (scipy.linalg.solve_discrete_are) is a fixed
+    point of the LinCov recursion (started there, it stays to 1e-9), and from the scenario's own
+    initial errors the covariance converges to it (position, velocity and level tilts within
+    0.5 % after 3000 s; heading, seen through the Earth rate only, settles far more slowly)."""
+    from pipeline.model.covariance import augment, discretize
+
+    cfg, _, cov = _setup(3000.0, analysis={"states": 9}, rate_hz=1.0)  # 9 states: the vertical is measured
+    sm = cov.step_model
+    meas, counts = schedule(sm.t_s - sm.t_s[0], 1.0, [])
+    aug = augment(sm, cfg.sources)
+    k = sm.n_steps - 1
+    Phi, Qd = discretize(aug.F[k:k + 1], aug.Qc[k:k + 1], np.diff(sm.t_s)[k:k + 1], sm.config)
+    H = lc.measurement_matrix(sm, k + 1, len(aug.labels), False)
+    R = lc.noise_matrix((2.0, 2.0, 2.0), 0.0, 9, 1)
+    P = sl.solve_discrete_are(Phi[0].T, H.T, Qd[0], R)
+    n = sm.config.states
+
+    def rel(a, b):
+        d = np.sqrt(np.outer(np.diag(b), np.diag(b)))
+        return np.abs(a - b) / np.where(d > 0, d, 1.0)
+
+    fixed = lc.run(sm, cfg.sources, cfg.sources, meas, counts, (2.0, 2.0, 2.0), 0.0, budget=False, P0=P)
+    assert max(rel(fixed.P_true_prior[i], P[:n, :n]).max() for i in range(0, len(meas), 250)) < 1e-9
+    res = lc.run(sm, cfg.sources, cfg.sources, meas, counts, (2.0, 2.0, 2.0), 0.0, budget=False)
+    conv = np.diag(rel(res.P_true_prior[-1], P[:n, :n]))
+    assert np.all(conv[[0, 1, 3, 4, 5, 6]] < 5e-3), conv
+
+
+def test_an_outage_at_rest_grows_as_the_closed_form():
+    """From the covariance at the outage start, T seconds without GNSS at rest:
+    P(T) = e^{FT} P e^{FᵀT} + ∫₀ᵀ e^{Fs} Q e^{Fᵀs} ds (Van Loan's exponential, scipy expm)."""
+    from pipeline.model.covariance import augment
+
+    cfg, _, cov = _setup(1200.0)
+    sm = cov.step_model
+    t = sm.t_s - sm.t_s[0]
+    w = [{"start_s": 900.0, "duration_s": 120.0}]
+    meas, counts = schedule(t, 1.0, w)
+    res = lc.run(sm, cfg.sources, cfg.sources, meas, counts, (2.0, 2.0, 2.0), 0.0, budget=False)
+    i0 = int(np.searchsorted(t, 900.0, side="right") - 1)
+    i1 = int(np.searchsorted(t, 1020.0 - 1e-9))
+    # the full augmented covariance at the start is needed: rerun to the start and keep it
+    aug = augment(sm, cfg.sources)
+    m = len(aug.labels)
+    F, Qc = aug.F[i0], aug.Qc[i0]
+    T = t[i1] - t[i0]
+    V = np.zeros((2 * m, 2 * m))
+    V[:m, :m], V[:m, m:], V[m:, m:] = -F, Qc, F.T
+    E = sl.expm(V * T)
+    Phi = E[m:, m:].T
+    Q = Phi @ E[:m, m:]
+    # the start covariance of the augmented state from a LinCov run kept whole
+    P0 = _augmented_at(sm, cfg, meas, counts, i0)
+    P1 = Phi @ P0 @ Phi.T + Q
+    n = sm.config.states
+    got = res.P_true_prior[i1]
+    rel = np.abs(got - P1[:n, :n]).max() / np.abs(P1[:n, :n]).max()
+    assert rel < 1e-8, rel
+    # and it grew: horizontal σ over the outage
+    assert res.sigma_h_true_m[i0] < np.sqrt(res.P_NE_true_prior_m2[i1, 0, 0] + res.P_NE_true_prior_m2[i1, 1, 1])
+
+
+def _augmented_at(sm, cfg, meas, counts, k_stop):
+    """The full augmented true-error covariance after the update at boundary ``k_stop``."""
+    from pipeline.model.covariance import augment, discretize
+
+    a = augment(sm, cfg.sources)
+    Phi, Qd = discretize(a.F, a.Qc, np.diff(sm.t_s), sm.config)
+    P = a.P0.copy()
+    m = len(a.labels)
+    R = lc.noise_matrix((2.0, 2.0, 2.0), 0.0, sm.config.states, 1)
+    for k in range(k_stop + 1):
+        if k:
+            P = Phi[k - 1] @ P @ Phi[k - 1].T + Qd[k - 1]
+        if meas[k]:
+            H = lc.measurement_matrix(sm, k, m, False)
+            Rk = R / counts[k]
+            K = P @ H.T @ np.linalg.inv(H @ P @ H.T + Rk)
+            A = np.eye(m) - K @ H
+            P = A @ P @ A.T + K @ Rk @ K.T
+    return P
+
+
+def test_filter_covariance_is_the_true_error_covariance_when_the_models_agree_and_a_wrong_model_does_worse():
+    cfg, truth, cov = _setup(900.0, aiding={"gnss_pos_sigma_m": 2.0, "outage_s": 60.0, "period_s": 300.0})
+    rec = run_stage("aided", cfg, {"truth": truth, "covariance": cov})
+    r = rec.result
+    np.testing.assert_allclose(r.P_true, r.P_filter, rtol=1e-9, atol=1e-30)
+    # the Kalman filter with the right model minimizes the true error: a filter believing in a
+    # consumer-MEMS IMU (or a navigation one) does no better on this tactical IMU
+    for grade in ("consumer_mems", "navigation"):
+        cfg2 = make_config(imu=NOISY, aiding={"gnss_pos_sigma_m": 2.0, "outage_s": 60.0, "period_s": 300.0,
+                                              "filter_grade": grade}, rate_hz=10.0, duration_s=900.0,
+                           analysis={"states": 8})
+        r2 = run_stage("aided", cfg2, {"truth": truth, "covariance": cov}).result
+        assert np.all(np.trace(r2.P_NE_true_m2, axis1=1, axis2=2) >= np.trace(r.P_NE_true_m2, axis1=1, axis2=2)
+                      * (1 - 1e-9)), grade
+        assert not np.allclose(r2.P_true, r2.P_filter, rtol=1e-3)
+    m = rec.metrics()["aided"]
+    assert len(m["outages"]) == 2 and m["budget_worst_outage_end"]["sum_residual"] < 1e-9
+    assert abs(sum(p["share"] for p in m["budget_worst_outage_end"]["parts"].values()) - 1.0) < 1e-9
+
+
+@pytest.mark.parametrize("aiding,key", [
+    ({"gnss_pos_sigma_m": -1.0}, "gnss_pos_sigma_m"),
+    ({"outage": [{"start_s": 100.0, "duration_s": 60.0}, {"start_s": 120.0, "duration_s": 30.0}]}, "overlap"),
+    ({"outage": [{"segment": "pullupp", "duration_s": 30.0}]}, "unknown segment"),
+    ({"outage": [{"start_s": 5000.0, "duration_s": 30.0}]}, "after the flight"),
+    ({"outage_s": 60.0}, "period_s"),
+    ({"filter_grade": "gold"}, "filter_grade"),
+])
+def test_bad_aiding_input_is_refused_before_any_work(aiding, key):
+    with pytest.raises(UserError, match=key):
+        make_config(aiding=aiding, duration_s=600.0)
