@@ -118,9 +118,13 @@ def run(sm: StepModel, truth: ErrorSources, filt: ErrorSources, measured: np.nda
     default: the sources' own)."""
     n, S = sm.config.states, sm.n_steps
     dt = np.diff(sm.t_s)
-    at, af = augment(sm, truth), augment(sm, filt)
+    at = augment(sm, truth)
     Phi_t, Qd_t = discretize(at.F, at.Qc, dt, sm.config)
-    Phi_f, Qd_f = discretize(af.F, af.Qc, dt, sm.config)
+    if filt is truth:  # the same model: the same discretization
+        af, Phi_f, Qd_f = at, Phi_t, Qd_t
+    else:
+        af = augment(sm, filt)
+        Phi_f, Qd_f = discretize(af.F, af.Qc, dt, sm.config)
     mt, mf = len(at.labels), len(af.labels)
     N = np.zeros((mt, mf))
     for j, lab in enumerate(af.labels):

@@ -1,0 +1,69 @@
+"""LinCov of the aided INS against the free-inertial covariance, on the same step model, in the
+same run: a 1-hour flight at 100 Hz (stationary; ``--kind f16`` for the maneuvering sequence)
+with 1 Hz GNSS and the periodic 60 s / 180 s outages.  Prints both times and their ratio
+(target: LinCov of the 1-hour 100 Hz flight <= 1 s).
+
+    python benchmarks/bench_lincov.py [--minutes 60] [--kind stationary|f16]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+os.environ.setdefault("JSBSIM_DEBUG", "0")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--minutes", type=float, default=60.0)
+    ap.add_argument("--kind", choices=("stationary", "f16"), default="stationary")
+    a = ap.parse_args(argv)
+    from pipeline import config, scenario
+    from pipeline.aided import lincov as lc
+    from pipeline.aided.stage import outage_windows, schedule
+    from pipeline.flight.stage import record_of
+    from pipeline.flight.truth import make_truth
+    from pipeline.model.covariance import propagate
+    from pipeline.spine import run_stage
+
+    aiding = {"aiding.gnss_pos_sigma_m": 2.0, "aiding.outage_s": 60.0, "aiding.period_s": 180.0,
+              "imu.grade": "tactical"}
+    if a.kind == "f16":
+        from benchmarks.flights import f16_flight
+
+        scn = scenario.apply_overrides(f16_flight(a.minutes), aiding)
+    else:
+        from conftest import make_config
+
+        scn = make_config(rate_hz=100.0, duration_s=60 * a.minutes, analysis={"states": 9}).scenario
+        scn = scenario.apply_overrides(scn, aiding)
+    cfg = config.resolve(scn)
+    truth = record_of(make_truth(scn), scn)
+    cov = run_stage("covariance", cfg, {"truth": truth})
+    sm = cov.step_model
+    t0 = time.perf_counter()
+    propagate(sm, cfg.sources, cfg.analysis.step_s)
+    t_cov = time.perf_counter() - t0
+    windows = outage_windows(cfg, truth.traj)
+    meas, counts = schedule(sm.t_s - sm.t_s[0], 1.0, windows)
+    t0 = time.perf_counter()
+    lc.run(sm, cfg.sources, cfg.sources, meas, counts, (2.0, 2.0, 2.0), 0.0, budget=False)
+    t_lin = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    lc.run(sm, cfg.sources, cfg.sources, meas, counts, (2.0, 2.0, 2.0), 0.0, budget=True)
+    t_bud = time.perf_counter() - t0
+    print(f"flight: {a.kind}, {truth.traj.duration_s / 60:.1f} min at {1 / truth.traj.dt_s:g} Hz, "
+          f"{sm.n_steps} covariance steps, {int(meas.sum())} GNSS updates, {len(windows)} outages")
+    print(f"free_inertial_covariance_s {t_cov:.3f}")
+    print(f"lincov_s {t_lin:.3f}  ratio {t_lin / t_cov:.2f}x  (target <= 1 s)")
+    print(f"lincov_with_budget_s {t_bud:.3f}  ratio {t_bud / t_cov:.2f}x")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
