@@ -14,8 +14,30 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 os.environ.setdefault("JSBSIM_DEBUG", "0")
+
+STATIONARY = """
+name = "stationary_bench"
+aircraft = "stationary"
+[initial]
+lat_deg = 45.0
+lon_deg = 7.0
+alt_m = 100.0
+[simulation]
+rate_hz = 100.0
+[[segment]]
+type = "hold"
+duration_s = {duration_s}
+[analysis]
+states = 9
+"""
+
+
+def timed(fn, *args, **kw) -> float:
+    """Wall time of one call."""
+    t0 = time.perf_counter()
+    fn(*args, **kw)
+    return time.perf_counter() - t0
 
 
 def main(argv=None) -> int:
@@ -38,25 +60,18 @@ def main(argv=None) -> int:
 
         scn = scenario.apply_overrides(f16_flight(a.minutes), aiding)
     else:
-        from conftest import make_config
-
-        scn = make_config(rate_hz=100.0, duration_s=60 * a.minutes, analysis={"states": 9}).scenario
-        scn = scenario.apply_overrides(scn, aiding)
+        scn = scenario.apply_overrides(scenario.parse_text(STATIONARY.format(duration_s=60 * a.minutes),
+                                                           "stationary_bench.toml"), aiding)
     cfg = config.resolve(scn)
     truth = record_of(make_truth(scn), scn)
     cov = run_stage("covariance", cfg, {"truth": truth})
     sm = cov.step_model
-    t0 = time.perf_counter()
-    propagate(sm, cfg.sources, cfg.analysis.step_s)
-    t_cov = time.perf_counter() - t0
+    t_cov = timed(propagate, sm, cfg.sources, cfg.analysis.step_s)
     windows = outage_windows(cfg, truth.traj)
     meas, counts = schedule(sm.t_s - sm.t_s[0], 1.0, windows)
-    t0 = time.perf_counter()
-    lc.run(sm, cfg.sources, cfg.sources, meas, counts, (2.0, 2.0, 2.0), 0.0, budget=False)
-    t_lin = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    lc.run(sm, cfg.sources, cfg.sources, meas, counts, (2.0, 2.0, 2.0), 0.0, budget=True)
-    t_bud = time.perf_counter() - t0
+    args = (sm, cfg.sources, cfg.sources, meas, counts, (2.0, 2.0, 2.0), 0.0)
+    t_lin = timed(lc.run, *args, budget=False)
+    t_bud = timed(lc.run, *args, budget=True)
     print(f"flight: {a.kind}, {truth.traj.duration_s / 60:.1f} min at {1 / truth.traj.dt_s:g} Hz, "
           f"{sm.n_steps} covariance steps, {int(meas.sum())} GNSS updates, {len(windows)} outages")
     print(f"free_inertial_covariance_s {t_cov:.3f}")

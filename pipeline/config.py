@@ -85,8 +85,9 @@ def _check_combinations(scn: Scenario, ins: InsConfig, where) -> None:
     """What each section allows but the run cannot do together, caught before the flight."""
     truth_hz = scn.sample_rate_hz
     if ins.imu_rate_hz and not scn.is_recorded:
-        ratio = truth_hz / ins.imu_rate_hz
-        if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6 * ratio:
+        from pipeline.ins.imu import divisor
+
+        if divisor(truth_hz, ins.imu_rate_hz) is None:
             raise UserError(f"expected an IMU rate that divides the truth sample rate {truth_hz:g} Hz "
                             f"(e.g. {truth_hz:g}, {truth_hz / 2:g}, {truth_hz / 4:g} Hz); got {ins.imu_rate_hz:g} Hz",
                             f"{where('ins')}.imu_rate_hz")

@@ -129,8 +129,9 @@ def _run_one(st: RunState, stage: Stage, quiet: bool) -> None:
         raise RuntimeError(f"stage {stage.name} writes metrics keys another stage owns: {sorted(clash)}")
     _check_finite(new, stage.name)
     st.metrics.update(new)
-    if rec.checks():
-        st.metrics.setdefault("checks", []).extend(rec.checks())
+    checks = rec.checks()
+    if checks:
+        st.metrics.setdefault("checks", []).extend(checks)
     st.seeds.update(rec.seeds())
     st.performance.update(rec.performance())
     st.records[stage.name] = rec

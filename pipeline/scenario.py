@@ -280,15 +280,21 @@ def from_dict(data: dict, path: str, text: str = "") -> Scenario:
         name = params.pop("name") or f"{i}:{kind}"
         segments.append(Segment(i, kind, name, params))
 
+    sections = _later_sections(data, path)
+    name = top["name"] or Path(path).stem
+    return Scenario(path, name, top["description"], top["aircraft"], initial, simulation,
+                    environment, tuple(segments), sections, text, copy.deepcopy(data))
+
+
+def _later_sections(data: dict, path: str) -> dict:
+    """The later-stage tables of ``data`` kept raw (each must be a table)."""
     sections = {}
     for sec in LATER_SECTIONS:
         if sec in data:
             if not isinstance(data[sec], dict):
-                raise UserError("expected a table", where(sec))
+                raise UserError("expected a table", f"{path}: {sec}")
             sections[sec] = data[sec]
-    name = top["name"] or Path(path).stem
-    return Scenario(path, name, top["description"], top["aircraft"], initial, simulation,
-                    environment, tuple(segments), sections, text, copy.deepcopy(data))
+    return sections
 
 
 def _recorded(data: dict, path: str, text: str) -> Scenario:
@@ -314,12 +320,7 @@ def _recorded(data: dict, path: str, text: str) -> Scenario:
         text = "# [truth] log made absolute when the scenario was read\n" + tomli_w.dumps(raw)
     top = check_table({k: data[k] for k in TOP_FIELDS if k in data and k != "aircraft"},
                       {k: f for k, f in TOP_FIELDS.items() if k != "aircraft"}, f"{path}:")
-    sections = {}
-    for sec in LATER_SECTIONS:
-        if sec in data:
-            if not isinstance(data[sec], dict):
-                raise UserError("expected a table", f"{path}: {sec}")
-            sections[sec] = data[sec]
+    sections = _later_sections(data, path)
     rate = truth["rate_hz"]
     return Scenario(path, top["name"] or Path(path).stem, top["description"] or f"recorded flight {log.name}",
                     "recorded", {}, {"rate_hz": rate, "sample_rate_hz": rate, "fuel_freeze": False}, {}, (),

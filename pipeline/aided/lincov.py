@@ -51,6 +51,7 @@ class LinCovResult:
     labels_filter: tuple
     P_NE_true_prior_m2: np.ndarray = None
     parts_prior: dict = None
+    metres: np.ndarray = None  # (S+1, 3) metres per unit of δL, δλ, δh (_metres)
 
     @property
     def sigma_h_true_m(self) -> np.ndarray:
@@ -200,4 +201,4 @@ def run(sm: StepModel, truth: ErrorSources, filt: ErrorSources, measured: np.nda
     parts = {name: out_c[i] for i, name in enumerate(names)} if budget else {}
     parts_p = {name: pri_c[i] for i, name in enumerate(names)} if budget else {}
     return LinCovResult(sm.t_s, out_t, pri_t, out_f, P_NE_t, P_NE_f, sv, measured, parts, at.labels, af.labels,
-                        P_NE_tp, parts_p)
+                        P_NE_tp, parts_p, metres)

@@ -156,9 +156,8 @@ def closed_loop_budget(res: lc.LinCovResult, k: int) -> dict:
     """The true horizontal position variance at boundary ``k`` split into its parts (initial
     errors, each process source, GNSS noise), before any update there: shares of the total, and
     the residual of the sum."""
-    tot = res.P_NE_true_prior_m2[k]  # metres per rad from the total's own ratio: the same for every part
-    scale = np.sqrt(np.diag(tot) / np.maximum(np.diag(res.P_true_prior[k][3:5, 3:5]), 1e-300))
-    var_tot = float(np.trace(tot))
+    scale = res.metres[k, :2]  # metres per rad of δL, δλ there
+    var_tot = float(np.trace(res.P_NE_true_prior_m2[k]))
     parts = {}
     for name, P in res.parts_prior.items():
         v = float(P[k, 3, 3] * scale[0] ** 2 + P[k, 4, 4] * scale[1] ** 2)

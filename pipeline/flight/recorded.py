@@ -15,7 +15,6 @@ def fly(scn: Scenario, progress=None) -> tuple[Trajectory, dict]:
     res = import_log(t["log"], FitOptions(rate_hz=t["rate_hz"], max_gap_s=t["max_gap_s"], segment=t["segment"]))
     traj = res.trajectory
     meta = dict(traj.meta)
-    meta["import"] = {"kind": res.kind, **{k: v for k, v in res.report.items() if k != "quality"},
-                      **({"quality": res.report["quality"]} if "quality" in res.report else {})}
+    meta["import"] = {"kind": res.kind, **res.report}
     extras = {"recorded_imu.npz": res.recorded_imu} if res.recorded_imu is not None else {}
     return replace(traj, meta=meta), extras

@@ -72,9 +72,11 @@ def flight_metrics(traj: Trajectory, kinds: dict[str, str], sample_rate_hz: floa
     yaw = np.degrees(np.unwrap(traj.euler_rad[:, 2]))
     segs = []
     starts = np.concatenate([[0], np.flatnonzero(np.diff(traj.segment)) + 1])
-    nxt = np.append(starts[1:], len(traj) - 1)
-    for (name, t0, t1), s, e in zip(traj.segment_spans(), starts, nxt):
-        m = (traj.t_s >= t0) & (traj.t_s <= t1)
+    ends = np.append(starts[1:] - 1, len(traj) - 1)  # last sample of each segment
+    nxt = np.append(starts[1:], len(traj) - 1)  # first sample of the next one
+    for s, last, e in zip(starts, ends, nxt):
+        name, t0, t1 = traj.segment_names[traj.segment[s]], float(traj.t_s[s]), float(traj.t_s[last])
+        m = slice(s, last + 1)  # the samples of t0..t1 (times increase)
         dur = max(t1 - t0, 1e-9)
         segs.append({"name": name, "type": kinds.get(name, ""), "t_start_s": t0, "t_end_s": t1,
                      "max_bank_deg": float(bank[m].max()), "max_load_factor_g": float(n_z[m].max()),

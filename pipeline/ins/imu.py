@@ -66,6 +66,13 @@ class ImuIncrements:
         return len(self.dtheta_b)
 
 
+def divisor(truth_hz: float, rate_hz: float) -> int | None:
+    """Truth samples per IMU interval when ``rate_hz`` (> 0) divides ``truth_hz``, else None."""
+    ratio = truth_hz / rate_hz
+    d = int(round(ratio))
+    return d if d >= 1 and abs(ratio - d) <= 1e-6 * ratio else None
+
+
 def imu_decimation(traj: Trajectory, rate_hz: float, where: str = "ins.imu_rate_hz") -> int:
     """Truth samples per IMU interval; :class:`UserError` unless ``rate_hz`` divides the truth
     rate (0 means the truth rate)."""
@@ -76,9 +83,8 @@ def imu_decimation(traj: Trajectory, rate_hz: float, where: str = "ins.imu_rate_
         return 1
     if not rate_hz > 0:
         raise UserError(f"expected a positive IMU rate, got {rate_hz!r} Hz", where)
-    ratio = truth_hz / rate_hz
-    d = int(round(ratio))
-    if d < 1 or abs(ratio - d) > 1e-6 * ratio:
+    d = divisor(truth_hz, rate_hz)
+    if d is None:
         raise UserError(f"expected an IMU rate that divides the truth rate {truth_hz:g} Hz "
                         f"(e.g. {truth_hz:g}, {truth_hz / 2:g}, {truth_hz / 4:g} Hz); got {rate_hz:g} Hz", where)
     if (len(traj) - 1) // d < 2:

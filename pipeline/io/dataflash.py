@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.io.fit import FitOptions, FitResult, fit_samples, recorded_imu_arrays
+from pipeline.io.fit import FitOptions, FitResult, fit_samples, recorded_imu_arrays, unique_sorted
 from pipeline.usererror import UserError
 
 TYPES = ("GPS", "ATT", "IMU")
@@ -76,11 +76,7 @@ def fit_dataflash(path: str | Path, options: FitOptions = FitOptions()) -> FitRe
     tg = _boot_s(g, "GPS")[ok]
     crs = np.radians(g["GCrs"][ok])
     vel = np.column_stack([g["Spd"][ok] * np.cos(crs), g["Spd"][ok] * np.sin(crs), g["VZ"][ok]])
-    lat, lon, alt = g["Lat"][ok], g["Lng"][ok], g["Alt"][ok]
-    order = np.argsort(tg, kind="stable")
-    tg, lat, lon, alt, vel = tg[order], lat[order], lon[order], alt[order], vel[order]
-    keep = np.concatenate([[True], np.diff(tg) > 0])
-    tg, lat, lon, alt, vel = tg[keep], lat[keep], lon[keep], alt[keep], vel[keep]
+    tg, lat, lon, alt, vel = unique_sorted(tg, g["Lat"][ok], g["Lng"][ok], g["Alt"][ok], vel)
     ta = _boot_s(a, "ATT")
     eul = np.radians(np.column_stack([a["Roll"], a["Pitch"], a["Yaw"]]))
     rates = None
@@ -90,12 +86,10 @@ def fit_dataflash(path: str | Path, options: FitOptions = FitOptions()) -> FitRe
         rates = np.column_stack([np.interp(ta, ti[oi], msgs["IMU"][k][oi]) for k in ("GyrX", "GyrY", "GyrZ")])
         imu_info = {"source": "IMU", "samples": int(len(ti)), "rate_hz": float(1.0 / np.median(np.diff(ti[oi]))),
                     "units": "GyrX..Z rad/s, AccX..Z m/s^2", "axes": "FRD body"}
-    oa = np.argsort(ta, kind="stable")
-    ta, eul = ta[oa], eul[oa]
-    rates = rates[oa] if rates is not None else None
-    keep = np.concatenate([[True], np.diff(ta) > 0])
-    ta, eul = ta[keep], eul[keep]
-    rates = rates[keep] if rates is not None else None
+    if rates is None:
+        ta, eul = unique_sorted(ta, eul)
+    else:
+        ta, eul, rates = unique_sorted(ta, eul, rates)
     traj, report, t0 = fit_samples(tg, lat, lon, alt, vel, ta, eul, rates, options, where, quality, warnings,
                                    {"kind": "imported_dataflash"})
     imu = None

@@ -136,7 +136,13 @@ def body_to_euler_rates(euler, omega_b) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- input checks
-def _unique_sorted(t, *cols):
+def _rows(stream: dict, keep: np.ndarray) -> dict:
+    """The rows ``keep`` of every column of a decoded stream."""
+    return {k: (v[keep] if isinstance(v, np.ndarray) else v) for k, v in stream.items()}
+
+
+def unique_sorted(t, *cols):
+    """``t`` sorted with its repeated stamps dropped (the first kept), and ``cols`` along."""
     order = np.argsort(t, kind="stable")
     t = t[order]
     keep = np.concatenate([[True], np.diff(t) > 0]) if len(t) else np.zeros(0, bool)
@@ -236,8 +242,7 @@ def fit_tlog(msgs: TlogMessages, options: FitOptions = FitOptions()) -> FitResul
                             "exist (choose 1.." + str(len(segs)) + ")", where)
         pos0 = g["_pos"][segs[pick - 1][0]]
         pos1 = g["_pos"][segs[pick][0]] if pick < len(segs) else np.iinfo(np.int64).max
-        g = {k: (v[(g["_pos"] >= pos0) & (g["_pos"] < pos1)] if isinstance(v, np.ndarray) else v) for k, v in g.items()}
-        a = {k: (v[(a["_pos"] >= pos0) & (a["_pos"] < pos1)] if isinstance(v, np.ndarray) else v) for k, v in a.items()}
+        g, a = (_rows(s, (s["_pos"] >= pos0) & (s["_pos"] < pos1)) for s in (g, a))
         quality["segments"] = [{"index": i + 1, "t_boot_start_s": b_, "t_boot_end_s": e_, "duration_s": e_ - b_}
                                for i, (b_, e_) in enumerate(spans)]
         quality["segment_imported"] = pick
@@ -256,10 +261,10 @@ def fit_tlog(msgs: TlogMessages, options: FitOptions = FitOptions()) -> FitResul
     elif raw is not None and len(raw["_pos"]):
         raise UserError("GPS_RAW_INT never reports a 3-D fix (fix_type >= 3): no valid position to build a "
                         "truth from", where)
-    tg, lat_deg, lon_deg, alt_m, vel = _unique_sorted(
+    tg, lat_deg, lon_deg, alt_m, vel = unique_sorted(
         g["time_boot_ms"][fix] * 1e-3, g["lat"][fix] * 1e-7, g["lon"][fix] * 1e-7,
         g["alt"][fix] * 1e-3, np.column_stack([g["vx"], g["vy"], g["vz"]])[fix] * 1e-2)
-    ta, eul, rates = _unique_sorted(a["time_boot_ms"] * 1e-3,
+    ta, eul, rates = unique_sorted(a["time_boot_ms"] * 1e-3,
                                     np.column_stack([a["roll"], a["pitch"], a["yaw"]]),
                                     np.column_stack([a["rollspeed"], a["pitchspeed"], a["yawspeed"]]))
     n_sorted = int(np.sum(np.diff(g["time_boot_ms"].astype(np.int64)) < 0)) if len(g["time_boot_ms"]) else 0

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import earth
-from pipeline.io.fit import FitOptions, FitResult, fit_samples, recorded_imu_arrays
+from pipeline.io.fit import FitOptions, FitResult, fit_samples, recorded_imu_arrays, unique_sorted
 from pipeline.usererror import UserError
 
 MIN_SAMPLES = 10
@@ -100,8 +100,7 @@ def fit_ulog(path: str | Path, options: FitOptions = FitOptions()) -> FitResult:
     elif sc is not None:
         tr = sc["timestamp"] * 1e-6
         rates = np.column_stack([np.interp(ta, tr, sc[f"gyro_rad[{i}]"]) for i in range(3)])
-    order = np.argsort(tg, kind="stable")
-    tg, lat, lon, alt, vel = tg[order], lat[order], lon[order], alt[order], vel[order]
+    tg, lat, lon, alt, vel = unique_sorted(tg, lat, lon, alt, vel)
     traj, report, t0 = fit_samples(tg, lat, lon, alt, vel, ta, eul, rates, options, where, quality, warnings,
                                    {"kind": "imported_ulog"})
     imu = None
