@@ -72,6 +72,8 @@ def resolve(scn: Scenario) -> RunConfig:
     outputs = parse_outputs_section(scn.section("outputs"), where("outputs"))
     aiding = parse_aiding_section(scn.section("aiding"), where("aiding"), tuple(s.name for s in scn.segments))
     _check_combinations(scn, ins, where)
+    if aiding is not None and aiding.runs is None:
+        aiding = dataclasses.replace(aiding, runs=ins.runs)
     if aiding is not None and scn.is_stationary:
         dur = _nominal_duration_s(scn)
         for i, o in enumerate(aiding.outages):

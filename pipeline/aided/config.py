@@ -10,6 +10,7 @@
     period_s = 0.0                       # ... every period_s (the GNSS/INS literature's protocol)
     first_outage_s = 0.0                 # start of the first periodic outage (0: one period in)
     filter_grade = ""                    # the filter's own IMU model (a preset; "": the [imu] truth's)
+    runs = 100                           # filter Monte Carlo runs (default: [ins] runs; 0: LinCov only)
 
     [[aiding.outage]]                    # explicit windows, by time or by segment
     start_s = 300.0                      # or: segment = "pullup" (starts when that segment starts)
@@ -23,7 +24,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from pipeline.schema import Field, check_table
+from pipeline.schema import Derived, Field, check_table
 from pipeline.usererror import UserError
 
 AIDING_FIELDS = {
@@ -35,6 +36,8 @@ AIDING_FIELDS = {
     "first_outage_s": Field(float, 0.0, 0.0, 1e7, doc="start of the first periodic outage, s (0 = one period in)"),
     "filter_grade": Field(str, "", doc="the filter's IMU model: a grade preset ('' = the [imu] truth's own)"),
     "outage": Field(list, [], doc="explicit outage windows [[aiding.outage]] (start_s or segment, duration_s)"),
+    "runs": Field(int, Derived("[ins] runs"), 0, 100000,
+                  doc="Monte Carlo runs of the aided replicas (0 = LinCov only; otherwise at least 2)"),
 }
 OUTAGE_FIELDS = {
     "start_s": Field(float, -1.0, 0.0, 1e7, doc="outage start, s from the flight's start"),
@@ -60,6 +63,7 @@ class AidingConfig:
     period_s: float
     first_outage_s: float
     filter_grade: str
+    runs: int | None  # None until resolved against [ins] (pipeline.config.resolve)
     where: str = "aiding"
 
 
@@ -104,6 +108,8 @@ def parse_aiding_section(table: dict, where: str, segment_names: tuple[str, ...]
     for a, b in zip(timed, timed[1:]):
         if b.start_s < a.start_s + a.duration_s:
             raise UserError(f"outage windows overlap ({a.start_s:g}+{a.duration_s:g} s and {b.start_s:g} s)", f"{where}.outage")
+    if d["runs"] == 1:
+        raise UserError("expected 0 (no Monte Carlo) or at least 2 runs (a sample σ needs two)", f"{where}.runs")
     if d["filter_grade"]:
         from pipeline.errors.imu_grades import preset_names
 
@@ -111,4 +117,4 @@ def parse_aiding_section(table: dict, where: str, segment_names: tuple[str, ...]
             raise UserError(f"unknown grade '{d['filter_grade']}'; presets: {', '.join(preset_names())}",
                             f"{where}.filter_grade")
     return AidingConfig(tuple(float(x) for x in pos), d["gnss_vel_sigma_mps"], d["gnss_rate_hz"], tuple(outages),
-                        d["outage_s"], d["period_s"], d["first_outage_s"], d["filter_grade"], where)
+                        d["outage_s"], d["period_s"], d["first_outage_s"], d["filter_grade"], d["runs"], where)

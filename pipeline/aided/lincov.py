@@ -52,6 +52,11 @@ class LinCovResult:
     P_NE_true_prior_m2: np.ndarray = None
     parts_prior: dict = None
     metres: np.ndarray = None  # (S+1, 3) metres per unit of δL, δλ, δh (_metres)
+    gains: np.ndarray = None  # (E, m_f, p) the filter's gain at each update (boundaries np.flatnonzero(measured))
+    innov_cov_filter: np.ndarray = None  # (E, p, p) H P_f⁻ Hᵀ + R: what the filter expects of its innovations
+    innov_cov_true: np.ndarray = None  # (E, p, p) H_t P_t⁻ H_tᵀ + R: what they are
+    noise_cov: np.ndarray = None  # (E, p, p) R of each update (epochs averaged: R / count)
+    filter_decay: np.ndarray = None  # (S, m_f − n) each filter sensor state's transition over each step
 
     @property
     def sigma_h_true_m(self) -> np.ndarray:
@@ -153,12 +158,18 @@ def run(sm: StepModel, truth: ErrorSources, filt: ErrorSources, measured: np.nda
     pri_c = np.empty((C, S + 1, n, n)) if budget else None
 
     metres = _metres(sm)
+    gains, S_f, S_t, R_all = [], [], [], []
 
     def update(k, Pt, Pf, Pc):
         Ht = measurement_matrix(sm, k, mt, vel, metres)
         Hf = measurement_matrix(sm, k, mf, vel, metres)
         R = noise_matrix(pos_sigma_m, vel_sigma_mps, n, int(counts[k]))
-        K = Pf @ Hf.T @ np.linalg.inv(Hf @ Pf @ Hf.T + R)
+        Sf = Hf @ Pf @ Hf.T + R
+        K = Pf @ Hf.T @ np.linalg.inv(Sf)
+        gains.append(K)
+        S_f.append(Sf)
+        S_t.append(Ht @ Pt @ Ht.T + R)
+        R_all.append(R)
         A = It - N @ K @ Ht
         NK = N @ K
         Pt = A @ Pt @ A.T + NK @ R @ NK.T
@@ -200,5 +211,9 @@ def run(sm: StepModel, truth: ErrorSources, filt: ErrorSources, measured: np.nda
     sv = np.sqrt(np.maximum(out_t[:, 8, 8], 0.0)) if n == 9 else np.full(S + 1, np.nan)
     parts = {name: out_c[i] for i, name in enumerate(names)} if budget else {}
     parts_p = {name: pri_c[i] for i, name in enumerate(names)} if budget else {}
+    p = measurement_matrix(sm, 0, mf, vel, metres).shape[0]
+    stack = (lambda a: np.array(a) if a else np.zeros((0, mf, p)))
+    decay = np.exp(np.einsum("sii->si", af.F)[:, n:] * dt[:, None])
     return LinCovResult(sm.t_s, out_t, pri_t, out_f, P_NE_t, P_NE_f, sv, measured, parts, at.labels, af.labels,
-                        P_NE_tp, parts_p, metres)
+                        P_NE_tp, parts_p, metres, stack(gains), np.array(S_f).reshape(-1, p, p),
+                        np.array(S_t).reshape(-1, p, p), np.array(R_all).reshape(-1, p, p), decay)

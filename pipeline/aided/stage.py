@@ -1,9 +1,13 @@
-"""Stage ``aided``: LinCov of the GNSS-aided INS along the truth, and the outage statistics.
+"""Stage ``aided``: LinCov of the GNSS-aided INS along the truth, the filter Monte Carlo on the
+nonlinear replicas, and the outage statistics.
 
-``run(cfg, {"truth", "covariance"}) -> AidedRecord``: ``metrics.json["aided"]`` (the filter,
-the closed-loop σ, one entry per outage in ``aided.outages``, the closed-loop error budget at
-the end of the worst outage) and ``aided.npz``.  Uses the covariance stage's step model, so the
-aided and free-inertial analyses share the steps and the error model.
+``run(cfg, {"truth", "covariance", "montecarlo"?}) -> AidedRecord``: ``metrics.json["aided"]``
+(the filter, the closed-loop σ, one entry per outage in ``aided.outages`` with LinCov σ and the
+Monte Carlo's RMS, the Monte Carlo's consistency with LinCov in ``aided.consistency``, the
+closed-loop error budget at the end of the worst outage), ``aided.npz`` and the aided solution
+of the first Monte Carlo run (``aided_solution.npz``, for the exports).  Uses the covariance
+stage's step model, so the aided and free-inertial analyses share the steps and the error model;
+the Monte Carlo reuses the free-inertial one's IMU and seed (run ``r`` has the same sensors).
 """
 from __future__ import annotations
 
@@ -11,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.aided import consistency as ac
+from pipeline.aided import filter_mc as fm
 from pipeline.aided import lincov as lc
 from pipeline.model.covariance import radial_quantile
 from pipeline.record import Record
@@ -76,11 +82,16 @@ class AidedRecord(Record):
     outages: list
     budget: dict
     config: dict
+    mc: fm.FilterMonteCarlo | None = None
+    consistency: ac.AidedConsistency | None = None
+    truth: object = None
 
     def metrics(self) -> dict:
         r = self.result
         sh_t, sh_f = r.sigma_h_true_m, r.sigma_h_filter_m
         maxima = [o["sigma_horizontal_max_m"] for o in self.outages]
+        mc_max = [o["max_horizontal_m"] for o in self.outages if o.get("max_horizontal_m") is not None]
+        mc = self.mc
         return {"aided": {
             "config": self.config, "updates": int(r.measured.sum()),
             "filter_model_same_as_truth": self.config["filter_grade"] in ("", None),
@@ -88,15 +99,104 @@ class AidedRecord(Record):
                                    "filter_final": float(sh_f[-1]), "filter_peak": float(sh_f.max())},
             "outages": self.outages,
             "outage_max_sigma_horizontal_rms_m": float(np.sqrt(np.mean(np.square(maxima)))) if maxima else None,
-            "budget_worst_outage_end": self.budget}}
+            "outage_max_horizontal_rms_m": float(np.sqrt(np.mean(np.square(mc_max)))) if mc_max else None,
+            "budget_worst_outage_end": self.budget,
+            "monte_carlo": None if mc is None else {
+                "runs": int(len(mc.alive)), "runs_used": mc.used, "seed": mc.seed,
+                "seed_recipe": "sensors: SeedSequence(seed, spawn_key=(run,)).spawn(2) (as [ins]); GNSS noise: "
+                               f"SeedSequence(seed, spawn_key=(run, {fm.MEASUREMENT_CHILD}))",
+                "mechanization": mc.mechanization, "vertical": mc.vertical,
+                "diverged": [int(r) for r in np.flatnonzero(~mc.alive)],
+                "sigma_horizontal_final_m": float(_rms_h(mc, self.truth)[-1])},
+            "consistency": None if self.consistency is None else self.consistency.to_metrics()}}
+
+    def checks(self) -> list:
+        c = self.consistency
+        if c is None:
+            return []
+        lo, hi = c.states.bounds
+        r = c.states.ratio
+        return [
+            {"name": f"aided Monte Carlo vs LinCov: NEES in its {100 * ac.BAND_LEVEL:g} % band (share of updates)",
+             "unit": "-", "value": c.nees_fraction_in_band, "bound": ac.MIN_FRACTION_IN_BAND,
+             "pass": c.nees_fraction_in_band >= ac.MIN_FRACTION_IN_BAND},
+            {"name": f"aided Monte Carlo vs LinCov: NIS in its {100 * ac.BAND_LEVEL:g} % band (share of updates)",
+             "unit": "-", "value": c.nis_fraction_in_band, "bound": ac.MIN_FRACTION_IN_BAND,
+             "pass": c.nis_fraction_in_band >= ac.MIN_FRACTION_IN_BAND},
+            {"name": f"aided Monte Carlo vs LinCov: sample σ / LinCov σ at outage ends and checkpoints "
+                     f"(chi-square, {100 * c.states.confidence:g} % family-wise)", "unit": "-",
+             "value": float(r.max() if r.max() - 1 >= 1 - r.min() else r.min()), "bound": [lo, hi],
+             "pass": bool(c.states.ratio_ok.all())}]
+
+    def seeds(self) -> dict:
+        return {} if self.mc is None else {"aided_montecarlo": self.mc.seed}
+
+    def performance(self) -> dict:
+        mc = self.mc
+        if mc is None or not mc.elapsed_s:
+            return {}
+        return {"aided_montecarlo_run_steps_per_s": mc.run_steps / mc.elapsed_s, "aided_montecarlo_s": mc.elapsed_s}
 
     def arrays(self) -> dict:
         r = self.result
-        return {"aided.npz": {"t_s": r.t_s - r.t_s[0], "sigma_h_true_m": r.sigma_h_true_m,
-                              "sigma_h_filter_m": r.sigma_h_filter_m, "sigma_v_true_m": r.sigma_v_true_m,
-                              "r95_true_m": radial_quantile(r.P_NE_true_m2, 0.95), "measured": r.measured,
-                              "outage_start_s": np.array([w["start_s"] for w in self.windows], float),
-                              "outage_duration_s": np.array([w["duration_s"] for w in self.windows], float)}}
+        a = {"t_s": r.t_s - r.t_s[0], "sigma_h_true_m": r.sigma_h_true_m,
+             "sigma_h_filter_m": r.sigma_h_filter_m, "sigma_v_true_m": r.sigma_v_true_m,
+             "r95_true_m": radial_quantile(r.P_NE_true_m2, 0.95), "measured": r.measured,
+             "outage_start_s": np.array([w["start_s"] for w in self.windows], float),
+             "outage_duration_s": np.array([w["duration_s"] for w in self.windows], float)}
+        out = {"aided.npz": a}
+        mc, c = self.mc, self.consistency
+        if mc is not None:
+            hz, vt = _position_errors(mc, self.truth)
+            ok = mc.alive
+            a.update({"mc_t_s": mc.t_s, "mc_rms_horizontal_m": np.sqrt(np.mean(hz[ok] ** 2, axis=0)),
+                      "mc_rms_vertical_m": np.sqrt(np.mean(vt[ok] ** 2, axis=0)),
+                      "mc_samples_horizontal_m": hz[np.flatnonzero(ok)[:5]],
+                      "update_t_s": c.update_t_s, "nees": c.nees, "nis": c.nis, "nees_filter": c.nees_filter,
+                      "nis_filter": c.nis_filter, "nees_band": np.array(c.nees_band), "nis_band": np.array(c.nis_band)})
+            out["aided_solution.npz"] = aided_solution(self)
+        return out
+
+
+def _imu(cfg, inputs):
+    """The free-inertial Monte Carlo's IMU when it ran (the same increments), else synthesized."""
+    from pipeline.ins import imu as im
+
+    if "montecarlo" in inputs:
+        return inputs["montecarlo"].imu
+    return im.synthesize(inputs["truth"].traj, cfg.ins.imu_rate_hz, where=f"{cfg.ins.where}.imu_rate_hz")
+
+
+def _position_errors(mc: fm.FilterMonteCarlo, truth) -> tuple[np.ndarray, np.ndarray]:
+    """Horizontal and vertical position errors ``(R, K)`` of the Monte Carlo runs, m."""
+    from pipeline.ins.replica import position_error_m
+
+    return position_error_m(mc.err, truth, mc.out_every)
+
+
+def _rms_h(mc, truth) -> np.ndarray:
+    hz, _ = _position_errors(mc, truth)
+    return np.sqrt(np.mean(hz[mc.alive] ** 2, axis=0))
+
+
+def aided_solution(rec: "AidedRecord") -> dict:
+    """The first good Monte Carlo run's aided solution (the adapters' solution record) with the
+    filter's own σ at its epochs (``sigma_pos_ned_m``, ``sigma_vel_ned_mps``, ``sigma_tilt_rad``)."""
+    from pipeline.io.adapters import solution_from_errors
+
+    mc, r = rec.mc, rec.result
+    run = int(np.flatnonzero(mc.alive)[0])
+    t_abs = mc.t_s + float(rec.truth.t_s[0])
+    sol = vars(solution_from_errors(mc.err[run], t_abs, rec.truth))
+    tr = r.t_s - r.t_s[0]
+    n = r.P_filter.shape[1]
+    d = np.sqrt(np.maximum(np.einsum("kii->ki", r.P_filter), 0.0))
+    sc = r.metres
+    pos = np.column_stack([d[:, 3] * sc[:, 0], d[:, 4] * sc[:, 1], d[:, 8] if n == 9 else np.zeros(len(tr))])
+    interp = lambda y: np.column_stack([np.interp(mc.t_s, tr, y[:, i]) for i in range(y.shape[1])])  # noqa: E731
+    sol.update({"sigma_pos_ned_m": interp(pos), "sigma_vel_ned_mps": interp(d[:, 0:3]),
+                "sigma_tilt_rad": interp(d[:, 5:8]), "run": np.array(run)})
+    return sol
 
 
 def run(cfg, inputs, out=None, progress=None) -> AidedRecord:
@@ -107,7 +207,25 @@ def run(cfg, inputs, out=None, progress=None) -> AidedRecord:
     windows = outage_windows(cfg, traj)
     measured, counts = schedule(t_rel, a.gnss_rate_hz, windows)
     res = lc.run(sm, cfg.sources, filter_sources(cfg), measured, counts, a.gnss_pos_sigma_m, a.gnss_vel_sigma_mps)
+    mc = cons = truth_imu = None
+    if a.runs:
+        imu = _imu(cfg, inputs)
+        truth_imu = imu.truth
+        mc = fm.run(imu, sm, res, cfg.sources, a.runs, cfg.ins.seed, cfg.ins.output_interval_s, cfg.ins.workers,
+                    a.where)
+        if not mc.alive.all() and cfg.ins.on_divergence == "error":
+            r = int(np.flatnonzero(~mc.alive)[0])
+            raise UserError(f"aided run {r} (seed {cfg.ins.seed}) diverged: non-finite or runaway navigation state; "
+                            "the error sources are too large for this flight (set ins.on_divergence = \"exclude\" "
+                            "to report and skip diverged runs)", f"{a.where}.runs")
+        if mc.used < 2:
+            raise UserError(f"fewer than 2 aided runs did not diverge ({mc.used} of {a.runs})", f"{a.where}.runs")
+        cons = ac.check(mc, res, windows, cfg.ins.confidence)
     outages = [outage_metrics(res, traj, t_rel, w) for w in windows]
+    if mc is not None:
+        hz, vt = _position_errors(mc, truth_imu)
+        for o in outages:
+            o.update(outage_mc_metrics(mc, hz, vt, o))
     budget = {}
     if outages:
         worst = max(range(len(outages)), key=lambda i: outages[i]["sigma_horizontal_end_m"])
@@ -117,8 +235,24 @@ def run(cfg, inputs, out=None, progress=None) -> AidedRecord:
         o.pop("end_index")
     conf = {"gnss_pos_sigma_m": list(a.gnss_pos_sigma_m), "gnss_vel_sigma_mps": a.gnss_vel_sigma_mps,
             "gnss_rate_hz": a.gnss_rate_hz, "outage_s": a.outage_s, "period_s": a.period_s,
-            "filter_grade": a.filter_grade or None}
-    return AidedRecord(res, windows, outages, budget, conf)
+            "filter_grade": a.filter_grade or None, "runs": a.runs}
+    return AidedRecord(res, windows, outages, budget, conf, mc, cons, truth_imu)
+
+
+def outage_mc_metrics(mc: fm.FilterMonteCarlo, hz: np.ndarray, vt: np.ndarray, o: dict) -> dict:
+    """One outage in the Monte Carlo: ``max_horizontal_m`` the RMS over runs of each run's largest
+    horizontal error in the outage (the literature's figure), the RMS horizontal error at its end,
+    the vertical likewise."""
+    s, e = o["start_s"], o["start_s"] + o["duration_s"]
+    m = (mc.t_s >= s - 1e-9) & (mc.t_s <= e + 1e-9)
+    ok = mc.alive
+    if not m.any():
+        return {"max_horizontal_m": None, "rms_horizontal_end_m": None, "max_vertical_m": None}
+    end = int(np.flatnonzero(m)[-1])
+    rms = lambda x: float(np.sqrt(np.mean(np.square(x))))  # noqa: E731
+    vmax = np.max(np.abs(vt[ok][:, m]), axis=1)
+    return {"max_horizontal_m": rms(np.max(hz[ok][:, m], axis=1)), "rms_horizontal_end_m": rms(hz[ok, end]),
+            "max_vertical_m": rms(vmax) if np.all(np.isfinite(vmax)) else None}
 
 
 def outage_metrics(res: lc.LinCovResult, traj, t_rel: np.ndarray, w: dict) -> dict:

@@ -222,8 +222,6 @@ def consistency(mc: MonteCarloResult, cov_t_s: np.ndarray, cov_sigma: np.ndarray
     (``n`` = 8 or 9 model states, the first ``n`` of :data:`STATES`), at ``checkpoints``
     evenly spaced epochs after the start.  States whose covariance σ is 0 at a checkpoint are
     not tested there (ratio NaN)."""
-    from scipy.special import gammaincinv, gammainccinv, ndtri  # scipy.stats costs ~0.5 s to import
-
     n = cov_sigma.shape[1]
     N = mc.used
     if N < 2:
@@ -235,8 +233,16 @@ def consistency(mc: MonteCarloResult, cov_t_s: np.ndarray, cov_sigma: np.ndarray
     picks = picks[picks < len(t_rel)]
     tc = t_rel[picks]
     sig = np.column_stack([np.interp(tc, ct, cov_sigma[:, i]) for i in range(n)])
-    std = mc.std[picks, :n]
-    mean = mc.mean[picks, :n]
+    return sample_consistency(mc.mechanization, tc, mc.std[picks, :n], mc.mean[picks, :n], sig, N, confidence)
+
+
+def sample_consistency(mechanization: str, checkpoints_s: np.ndarray, std: np.ndarray, mean: np.ndarray,
+                       sig: np.ndarray, N: int, confidence: float) -> Consistency:
+    """The chi-square test of sample ``std`` and ``mean (C, n)`` of ``N`` runs against the
+    predicted ``sig (C, n)`` at ``checkpoints_s (C,)``; entries with ``sig == 0`` untested."""
+    from scipy.special import gammaincinv, gammainccinv, ndtri  # scipy.stats costs ~0.5 s to import
+
+    n = sig.shape[1]
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(sig > 0, std / sig, np.nan)
         mz = np.where(sig > 0, mean / (sig / np.sqrt(N)), 0.0)
@@ -247,7 +253,8 @@ def consistency(mc: MonteCarloResult, cov_t_s: np.ndarray, cov_sigma: np.ndarray
     hi = float(np.sqrt(2.0 * gammainccinv(k, alpha / 2) / (N - 1)))
     zmax = float(-ndtri(alpha / 2))
     ratio_f = np.where(np.isfinite(ratio), ratio, 1.0)  # untested entries pass
-    return Consistency(mc.mechanization, STATES[:n], tc, ratio_f, (lo, hi), mz, zmax, confidence, N)
+    return Consistency(mechanization, STATES[:n], np.asarray(checkpoints_s, float), ratio_f, (lo, hi), mz, zmax,
+                       confidence, N)
 
 
 # ----------------------------------------------------------------------------- linear model

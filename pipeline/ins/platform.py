@@ -71,7 +71,7 @@ def write_output(s, C_e_n_true, out, C):
 
 @njit(**JIT)
 def run_one(k0, n, dt, Cie, dv_e, C_e_n_true, h_ref, vmode, k1, k2, k3,
-            s, Pr, Q, rng, active, dg_phi, dg_q, gD, out_every, OUT):
+            s, Pr, Q, rng, active, dg_phi, dg_q, gD, gc, out_every, OUT):
     """Platform twin of :func:`pipeline.ins.strapdown.run_one` (same arguments, except
     ``dv_e (M,3)``: the true specific-force increments resolved in ECEF,
     ``C_e_n_true[k]ᵀ Δv_n,true``, and ``C_e_n_true (M+1,3,3)``).
@@ -108,9 +108,9 @@ def run_one(k0, n, dt, Cie, dv_e, C_e_n_true, h_ref, vmode, k1, k2, k3,
         sensor_errors(es, Pr, Q, w, dt, eg, ea)
         # true specific-force increment in ECEF (true minus model gravity included):
         # dv_e - C_n_e dg dt, with C_n_e = C_e_n_true^T
-        g0 = dg[0] * dt
-        g1 = dg[1] * dt
-        g2 = dg[2] * dt
+        g0 = (dg[0] - gc[0]) * dt
+        g1 = (dg[1] - gc[1]) * dt
+        g2 = (dg[2] - gc[2]) * dt
         x0 = dv_e[k, 0] - (C_e_n_true[k, 0, 0] * g0 + C_e_n_true[k, 1, 0] * g1 + C_e_n_true[k, 2, 0] * g2)
         x1 = dv_e[k, 1] - (C_e_n_true[k, 0, 1] * g0 + C_e_n_true[k, 1, 1] * g1 + C_e_n_true[k, 2, 1] * g2)
         x2 = dv_e[k, 2] - (C_e_n_true[k, 0, 2] * g0 + C_e_n_true[k, 1, 2] * g1 + C_e_n_true[k, 2, 2] * g2)

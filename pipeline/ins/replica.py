@@ -118,6 +118,90 @@ def _exp_skew(p):
     return C
 
 
+@dataclass(frozen=True, eq=False)
+class Prepared:
+    """The compiled kernels' arguments for ``R`` runs of one mechanization over ``imu``
+    (:func:`prepare`): run states ``S (R, NS)`` (advanced in place), outputs ``OUT (R, K, 9)``
+    (epoch 0 filled), increments ``incr`` (strapdown: ``Δθ_b, Δv_b``; platform: ``Δv_e``),
+    the truth reference ``ref`` (strapdown ``C_b_n``, platform ``C_e_n``, ``(M+1,3,3)``), and
+    the shared parameters."""
+
+    mechanization: str
+    M: int
+    dt: float
+    Cie: np.ndarray
+    vmode: int
+    gains: tuple
+    gD: np.ndarray
+    S: np.ndarray
+    OUT: np.ndarray
+    P: np.ndarray
+    Q: np.ndarray
+    h_ref: np.ndarray
+    ref: np.ndarray
+    incr: tuple
+    dg_phi: np.ndarray
+    dg_q: np.ndarray
+    generators: tuple | None
+    active: np.ndarray
+    out_every: int
+
+    def rng(self, r: int):
+        return self.generators[r] if self.generators is not None else np.random.default_rng(0)  # no draws if inactive
+
+    def advance(self, r: int, k0: int, n: int, Pr: np.ndarray, gc: np.ndarray) -> int:
+        """Advance run ``r`` over epochs ``k0 .. k0+n`` with sensor constants ``Pr`` and gravity
+        compensation ``gc``; ``-1`` or the epoch at which it diverged."""
+        k1, k2, k3 = self.gains
+        if self.mechanization == "strapdown":
+            return sd.run_one(k0, n, self.dt, self.Cie, self.incr[0], self.incr[1], self.ref, self.h_ref, self.vmode,
+                              k1, k2, k3, self.S[r], Pr, self.Q, self.rng(r), self.active, self.dg_phi, self.dg_q,
+                              self.gD, gc, self.out_every, self.OUT[r])
+        return pf.run_one(k0, n, self.dt, self.Cie, self.incr[0], self.ref, self.h_ref, self.vmode, k1, k2, k3,
+                          self.S[r], Pr, self.Q, self.rng(r), self.active, self.dg_phi, self.dg_q, self.gD, gc,
+                          self.out_every, self.OUT[r])
+
+
+def prepare(imu: ImuIncrements, mechanization: str, inputs: ErrorInputs | None = None,
+            vertical: str = "free", baro_tau_s: float | None = None, baro_order: int = 2,
+            out_every: int = 1) -> Prepared:
+    """Initial states, outputs and kernel arguments of ``inputs.runs`` replicas (see :func:`run`)."""
+    if mechanization not in MECHANIZATIONS:
+        raise ValueError(f"mechanization must be one of {MECHANIZATIONS}")
+    inputs = inputs if inputs is not None else zero_inputs(imu)
+    tr = imu.truth
+    M = len(imu)
+    dt = imu.dt_s
+    vmode = ns.VMODES[vertical]
+    if vertical == "baro" and baro_tau_s is None:
+        raise ValueError("vertical = 'baro' needs baro_tau_s")
+    gains = baro_gains(baro_tau_s, baro_order) if vertical == "baro" else (0.0, 0.0, 0.0)
+    gD = np.ascontiguousarray(earth.gravity_n(tr.lat_rad[:-1], tr.lon_rad[:-1], tr.alt_m[:-1])[:, 2])
+    R = inputs.runs
+    NS = sd.NS if mechanization == "strapdown" else pf.NS
+    S = _initial_states(imu, mechanization, inputs, NS)
+    K = M // out_every + 1
+    OUT = np.full((R, K, 9), np.nan)
+    if mechanization == "strapdown":
+        ref = np.ascontiguousarray(tr.C_b_n)
+        incr = (np.ascontiguousarray(imu.dtheta_b), np.ascontiguousarray(imu.dv_b))
+        for r in range(R):
+            sd.write_output(S[r], ref[0], OUT[r, 0], np.empty((3, 3)))
+    else:
+        ref = np.ascontiguousarray(earth.C_e_n(tr.lat_rad, tr.lon_rad))
+        incr = (np.ascontiguousarray(np.einsum("kji,kj->ki", ref[:-1], imu.dv_n)),)  # to ECEF
+        for r in range(R):
+            pf.write_output(S[r], ref[0], OUT[r, 0], np.empty((3, 3)))
+    if inputs.noise is not None:
+        gens, active = tuple(inputs.noise.generators), np.asarray(inputs.noise.active, dtype=np.int64)
+    else:
+        gens, active = None, np.zeros(0, dtype=np.int64)
+    return Prepared(mechanization, M, dt, earth_rotation_dcm(dt), vmode, gains, gD, S, OUT,
+                    np.ascontiguousarray(inputs.P, dtype=float), np.ascontiguousarray(inputs.Q, dtype=float),
+                    np.ascontiguousarray(tr.alt_m), ref, incr, np.ascontiguousarray(inputs.dg_phi, dtype=float),
+                    np.ascontiguousarray(inputs.dg_q, dtype=float), gens, active, out_every)
+
+
 def run(imu: ImuIncrements, mechanization: str, inputs: ErrorInputs | None = None,
         vertical: str = "free", baro_tau_s: float | None = None, baro_order: int = 2,
         out_every: int = 1, workers: int = 1) -> ReplicaOutput:
@@ -129,58 +213,20 @@ def run(imu: ImuIncrements, mechanization: str, inputs: ErrorInputs | None = Non
     ``ReplicaOutput.diverged_at`` gives, per run, the epoch at which its state stopped being
     finite (−1 if it did not).
     """
-    if mechanization not in MECHANIZATIONS:
-        raise ValueError(f"mechanization must be one of {MECHANIZATIONS}")
-    inputs = inputs if inputs is not None else zero_inputs(imu)
-    tr = imu.truth
-    M = len(imu)
-    dt = imu.dt_s
-    Cie = earth_rotation_dcm(dt)
-    vmode = ns.VMODES[vertical]
-    if vertical == "baro" and baro_tau_s is None:
-        raise ValueError("vertical = 'baro' needs baro_tau_s")
-    k1, k2, k3 = baro_gains(baro_tau_s, baro_order) if vertical == "baro" else (0.0, 0.0, 0.0)
-    gD = np.ascontiguousarray(earth.gravity_n(tr.lat_rad[:-1], tr.lon_rad[:-1], tr.alt_m[:-1])[:, 2])
-    R = inputs.runs
-    NS = sd.NS if mechanization == "strapdown" else pf.NS
-    S = _initial_states(imu, mechanization, inputs, NS)
-    K = M // out_every + 1
-    OUT = np.full((R, K, 9), np.nan)
-    P = np.ascontiguousarray(inputs.P, dtype=float)
-    Q = np.ascontiguousarray(inputs.Q, dtype=float)
-    h_ref = np.ascontiguousarray(tr.alt_m)
-    if mechanization == "strapdown":
-        ref = np.ascontiguousarray(tr.C_b_n)
-        incr = (np.ascontiguousarray(imu.dtheta_b), np.ascontiguousarray(imu.dv_b))
-        for r in range(R):
-            sd.write_output(S[r], ref[0], OUT[r, 0], np.empty((3, 3)))
-    else:
-        ref = np.ascontiguousarray(earth.C_e_n(tr.lat_rad, tr.lon_rad))
-        incr = (np.ascontiguousarray(np.einsum("kji,kj->ki", ref[:-1], imu.dv_n)),)  # to ECEF
-        for r in range(R):
-            pf.write_output(S[r], ref[0], OUT[r, 0], np.empty((3, 3)))
-    dg_phi = np.ascontiguousarray(inputs.dg_phi, dtype=float)
-    dg_q = np.ascontiguousarray(inputs.dg_q, dtype=float)
-    if inputs.noise is not None:
-        gens, active = inputs.noise.generators, np.asarray(inputs.noise.active, dtype=np.int64)
-    else:
-        gens, active = None, np.zeros(0, dtype=np.int64)
+    pr = prepare(imu, mechanization, inputs, vertical, baro_tau_s, baro_order, out_every)
+    R = pr.S.shape[0]
     diverged = np.full(R, -1, dtype=np.int64)
+    gc0 = np.zeros(3)  # free inertial: no gravity compensation
 
     def one(r):
-        rng = gens[r] if gens is not None else np.random.default_rng(0)  # no draws if inactive
-        if mechanization == "strapdown":
-            diverged[r] = sd.run_one(0, M, dt, Cie, incr[0], incr[1], ref, h_ref, vmode, k1, k2, k3,
-                                     S[r], P[r], Q, rng, active, dg_phi, dg_q, gD, out_every, OUT[r])
-        else:
-            diverged[r] = pf.run_one(0, M, dt, Cie, incr[0], ref, h_ref, vmode, k1, k2, k3,
-                                     S[r], P[r], Q, rng, active, dg_phi, dg_q, gD, out_every, OUT[r])
+        diverged[r] = pr.advance(r, 0, pr.M, pr.P[r], gc0)
 
     thread_map(one, range(R), workers)
     alive = diverged < 0
+    K = pr.OUT.shape[1]
     t_out = imu.t_s[::out_every][:K]
-    err = error_states(OUT, tr, out_every)
-    return ReplicaOutput(t_out, OUT, err, alive, mechanization, vertical, diverged)
+    err = error_states(pr.OUT, imu.truth, out_every)
+    return ReplicaOutput(t_out, pr.OUT, err, alive, mechanization, vertical, diverged)
 
 
 def error_states(nav: np.ndarray, truth, out_every: int) -> np.ndarray:

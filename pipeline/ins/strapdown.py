@@ -66,7 +66,7 @@ def write_output(s, C_b_n_true, out, C):
 
 @njit(**JIT)
 def run_one(k0, n, dt, Cie, dtheta, dv, C_b_n_true, h_ref, vmode, k1, k2, k3,
-            s, Pr, Q, rng, active, dg_phi, dg_q, gD, out_every, OUT):
+            s, Pr, Q, rng, active, dg_phi, dg_q, gD, gc, out_every, OUT):
     """Advance one run (state ``s``) over epochs ``k0 .. k0+n``; return ``-1``, or the epoch at
     which its state diverged (:func:`pipeline.ins.navstep.diverged_sc`).
 
@@ -76,7 +76,8 @@ def run_one(k0, n, dt, Cie, dtheta, dv, C_b_n_true, h_ref, vmode, k1, k2, k3,
     (:mod:`pipeline.ins.imu`); ``rng``: the run's noise ``numpy.random.Generator``, from which
     the standard normals of columns ``active`` are drawn each step (in column order);
     ``dg_phi, dg_q (M,3)`` gravity-disturbance transition / driving std per step, ``gD (M,)``
-    down gravity; ``OUT (K, NOUT)`` filled at epochs that are multiples of ``out_every``.
+    down gravity; ``gc (3,)`` the computer's gravity-disturbance compensation (NED, m/s²; zeros
+    free inertial, an aided filter's estimate otherwise); ``OUT (K, NOUT)`` filled at epochs that are multiples of ``out_every``.
     The navigation state lives in local scalars during the loop (see :mod:`navstep`).
     """
     es = s.copy()  # error-process states (imu.E_*), advanced in place
@@ -106,9 +107,9 @@ def run_one(k0, n, dt, Cie, dtheta, dv, C_b_n_true, h_ref, vmode, k1, k2, k3,
         gravity_disturbance(es, k, w, dg_phi, dg_q, gD, dg)
         sensor_errors(es, Pr, Q, w, dt, eg, ea)
         # measured increments; the true specific force includes -dg (true minus model gravity)
-        g0 = dg[0] * dt
-        g1 = dg[1] * dt
-        g2 = dg[2] * dt
+        g0 = (dg[0] - gc[0]) * dt
+        g1 = (dg[1] - gc[1]) * dt
+        g2 = (dg[2] - gc[2]) * dt
         t0 = sg0 * dtheta[k, 0] + eg[0]
         t1 = sg1 * dtheta[k, 1] + eg[1]
         t2 = sg2 * dtheta[k, 2] + eg[2]
