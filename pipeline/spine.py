@@ -69,7 +69,7 @@ STAGES: tuple[Stage, ...] = (
           doc="GNSS-aided navigation: closed-loop covariance (LinCov) and filter Monte Carlo through the outages"),
     Stage("scorecard", "pipeline.model.standards:run", needs=("covariance",), uses=("montecarlo",),
           doc="radial error rates against the 0.8 nmi/h CEP and AC 25-4 2 nmi/h (95 %) lines"),
-    Stage("exports", "pipeline.io.stage:run", needs=("truth",), uses=("covariance", "montecarlo"),
+    Stage("exports", "pipeline.io.stage:run", needs=("truth",), uses=("covariance", "montecarlo", "aided"),
           skip=_no_exports, doc="MAVLink tlog and MCAP"),
 )
 

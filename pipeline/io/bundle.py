@@ -29,7 +29,9 @@ class SolutionLike(Protocol):
     """An INS solution: anything with these attributes (a :class:`Trajectory` qualifies).
 
     ``t_s (M,)`` s; ``lat_rad, lon_rad, alt_m (M,)``; ``v_eb_n (M,3)`` m/s NED;
-    ``euler_rad (M,3)`` roll, pitch, yaw (3-2-1, rad).
+    ``euler_rad (M,3)`` roll, pitch, yaw (3-2-1, rad).  Optionally its own 1-σ
+    ``sigma_pos_ned_m``, ``sigma_vel_ned_mps``, ``sigma_tilt_rad (M,3)`` (an aided solution's
+    filter σ; without them the bundle's :attr:`ExportBundle.sigma` is the solution's σ).
     """
 
     t_s: np.ndarray
@@ -139,6 +141,16 @@ class ExportBundle:
             return None
         return np.column_stack([np.interp(t_s, self.sigma.t_s, self.sigma.values[k])
                                 for k in SIGMA_POS_KEYS])
+
+
+def solution_sigma_ned(bundle: "ExportBundle", sol, t_s: np.ndarray) -> np.ndarray | None:
+    """1-σ position N, E, D (m) of solution ``sol`` at ``t_s``: its own σ when it has one, else
+    the bundle's (:meth:`ExportBundle.position_sigma_ned`)."""
+    own = getattr(sol, "sigma_pos_ned_m", None)
+    if own is None:
+        return bundle.position_sigma_ned(t_s)
+    own = np.asarray(own, float)
+    return np.column_stack([np.interp(t_s, np.asarray(sol.t_s, float), own[:, i]) for i in range(3)])
 
 
 def select_indices(t_s: np.ndarray, rate_hz: float | None) -> np.ndarray:

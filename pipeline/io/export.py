@@ -14,6 +14,9 @@ file                        content
                             name, ``ins_0_*`` style prefixes give the order
 ``errors.npz``/``sigma.npz``  ``t_s`` and one ``(M,)`` array per named series (SI)
 ``imu.npz``                 ``t_s, omega_ib_b, f_ib_b``
+``aided_solution.npz``      the GNSS-aided solution (as ``ins_NAME.npz``, plus its filter
+                            σ ``sigma_pos_ned_m, sigma_vel_ned_mps, sigma_tilt_rad``):
+                            the solution ``aided``, after the ``ins_*`` ones
 ==========================  ============================================================
 
 :func:`write_exports` writes ``flight.tlog``, ``flight.mcap`` and ``foxglove_layout.json``.
@@ -38,6 +41,8 @@ TLOG_NAME = "flight.tlog"
 MCAP_NAME = "flight.mcap"
 LAYOUT_NAME = "foxglove_layout.json"
 _SOL_FIELDS = ("t_s", "lat_rad", "lon_rad", "alt_m", "v_eb_n", "euler_rad")
+_SIGMA_FIELDS = ("sigma_pos_ned_m", "sigma_vel_ned_mps", "sigma_tilt_rad")
+AIDED_FILE, AIDED_NAME = "aided_solution.npz", "aided"
 
 
 def _npz(path: Path, required: tuple[str, ...]) -> dict:
@@ -71,7 +76,7 @@ def bundle_from_run_dir(run_dir: str | os.PathLike) -> ExportBundle:
                                              "seeds", "seed", "version") if k in manifest}
     files = {p.name: _npz(p, _SOL_FIELDS) for p in sorted(rd.glob("ins_*.npz"))}
     for name, required in (("errors.npz", ("t_s",)), ("sigma.npz", ("t_s",)),
-                           ("imu.npz", ("t_s", "omega_ib_b", "f_ib_b"))):
+                           ("imu.npz", ("t_s", "omega_ib_b", "f_ib_b")), (AIDED_FILE, _SOL_FIELDS + _SIGMA_FIELDS)):
         if (rd / name).exists():
             files[name] = _npz(rd / name, required)
     return bundle_from_files(truth, files, scenario, metadata, where=str(rd))
@@ -86,6 +91,9 @@ def bundle_from_files(truth, files: dict, scenario: str = "", metadata: dict | N
     for fname in sorted(f for f in files if f.startswith("ins_") and f.endswith(".npz")):
         d = files[fname]
         solutions[fname[len("ins_"):-len(".npz")]] = SimpleNamespace(**{k: d[k] for k in _SOL_FIELDS})
+    if AIDED_FILE in files:
+        d = files[AIDED_FILE]
+        solutions[AIDED_NAME] = SimpleNamespace(**{k: d[k] for k in _SOL_FIELDS + _SIGMA_FIELDS})
     series = {}
     for name in ("errors", "sigma"):
         if f"{name}.npz" in files:

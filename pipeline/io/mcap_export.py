@@ -25,6 +25,8 @@ topic                       schema                     content
 ``/ins/NAME/state``         ``inspipe.InsState``       lat, lon, alt, v_eb_n, Euler angles
 ``/error/state``            ``inspipe.Series``         the bundle's error states (one field each)
 ``/error/sigma``            ``inspipe.Series``         their 1-σ
+``/ins/NAME/sigma``         ``inspipe.SolutionSigma``        a solution's own 1-σ (the aided one: the
+                                                       filter's position, velocity, tilt σ)
 ``/imu``                    ``inspipe.Imu``            simulated gyro / accelerometer outputs
 ==========================  =========================  ==============================================
 
@@ -45,7 +47,7 @@ from mcap.writer import CompressionType, Writer
 
 import pipeline
 from pipeline.atomic import atomic_path
-from pipeline.io.bundle import ExportBundle, select_indices, window_means
+from pipeline.io.bundle import ExportBundle, select_indices, solution_sigma_ned, window_means
 from pipeline.io.frames import dcm_to_quat, local_ned
 from pipeline.io.mcap_writer import Channel, write_mcap_columns
 from pipeline.earth import euler_to_dcm
@@ -264,7 +266,15 @@ def build_streams(bundle: ExportBundle, rate_hz: float | None = 10.0) -> _Stream
         v, eul = np.asarray(sol.v_eb_n)[j], np.asarray(sol.euler_rad)[j]
         st.add(f"/ins/{safe}/fix", "foxglove.LocationFix", SCHEMAS["foxglove.LocationFix"], tsn,
                _fix_rows(sst, f"ins_{safe}", lat, lon, alt, eul[:, 2], v,
-                         bundle.position_sigma_ned(ts), palette[k % len(palette)]))
+                         solution_sigma_ned(bundle, sol, ts), palette[k % len(palette)]))
+        if getattr(sol, "sigma_pos_ned_m", None) is not None:
+            scols = {"t_s": ts}
+            for key, unit in (("sigma_pos_ned_m", "pos_{}_m"), ("sigma_vel_ned_mps", "vel_{}_mps"),
+                              ("sigma_tilt_rad", "tilt_{}_rad")):
+                arr = np.asarray(getattr(sol, key))[j]
+                scols.update({unit.format(ax): arr[:, i] for i, ax in enumerate("ned")})
+            st.add(f"/ins/{safe}/sigma", "inspipe.SolutionSigma", _numeric_schema("inspipe.SolutionSigma", tuple(scols)), tsn,
+                   _flat_rows(scols))
         ps = local_ned(lat, lon, alt, origin)
         qs = dcm_to_quat(euler_to_dcm(eul[:, 0], eul[:, 1], eul[:, 2]))
         st.add(f"/ins/{safe}/pose", "foxglove.PoseInFrame", SCHEMAS["foxglove.PoseInFrame"], tsn,

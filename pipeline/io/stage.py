@@ -1,6 +1,6 @@
 """Stage ``exports``: MAVLink tlog and MCAP of the run (``[outputs]`` tlog / mcap / rate).
 
-``run(cfg, {"truth", "covariance"?, "montecarlo"?}, out) -> ExportsRecord``.  The bundle is built
+``run(cfg, {"truth", "covariance"?, "montecarlo"?, "aided"?}, out) -> ExportsRecord``.  The bundle is built
 from the same arrays the run directory holds (:func:`~pipeline.io.export.bundle_from_files`), as
 ``inspipe export RUN_DIR`` builds it from the files, so both write the same exports.  Writes
 ``flight.tlog``, ``flight.mcap``, ``foxglove_layout.json``; owns ``sigma.npz`` (the covariance σ
@@ -35,11 +35,15 @@ def run(cfg, inputs, out: Path, progress=None) -> ExportsRecord:
 
     e = cfg.outputs.exports
     files = dict(inputs["montecarlo"].arrays()) if "montecarlo" in inputs else {}
+    if "aided" in inputs:  # the GNSS-aided solution, its own system / topics
+        files.update({k: v for k, v in inputs["aided"].arrays().items() if k == "aided_solution.npz"})
     sigma = None
     if "covariance" in inputs:
         sig = sigma_from_covariance(inputs["covariance"].result)
         sigma = files["sigma.npz"] = {"t_s": sig.t_s, **sig.values}
     seeds = inputs["montecarlo"].seeds() if "montecarlo" in inputs else {}
+    if "aided" in inputs:
+        seeds = {**seeds, **inputs["aided"].seeds()}
     scn = cfg.scenario
     metadata = {"versions": versions(), "seeds": seeds, "scenario": scn.name, "aircraft": scn.aircraft,
                 "flight_hash": scn.flight_hash()}

@@ -12,7 +12,8 @@ Layout (ardupilotmega dialect, MAVLink 2, compid 1 everywhere):
   does, so MAVExplorer can plot estimate against truth within one vehicle).  The primary INS
   (sysid 2) also carries ``HIGHRES_IMU`` (the simulated sensor outputs, averaged over each export
   interval), ``ESTIMATOR_STATUS`` (position σ) and ``NAMED_VALUE_FLOAT`` for every error state
-  (name ``e_<key>``) and σ (``s_<key>``), cut to MAVLink's 10 characters.  A bundle without
+  (name ``e_<key>``) and σ (``s_<key>``), cut to MAVLink's 10 characters.  A solution with its
+  own σ (the GNSS-aided one, ``inspipe ins aided``) carries ``ESTIMATOR_STATUS`` with it.  A bundle without
   solutions but with IMU / errors / σ still gets a sysid 2 for them.
 
 Field conventions: timestamps of the tlog records are Unix µs (``epoch + t``); ``time_boot_ms``
@@ -41,7 +42,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from pipeline.atomic import write_bytes_atomic
-from pipeline.io.bundle import ExportBundle, select_indices, window_means
+from pipeline.io.bundle import ExportBundle, select_indices, solution_sigma_ned, window_means
 from pipeline.io.frames import dcm_to_quat, local_ned
 from pipeline.io.mavlink2 import Block, assemble_tlog, make_block
 
@@ -176,6 +177,12 @@ def _segment_blocks(bundle: ExportBundle) -> list[Block]:
                         mavlink.MAV_SEVERITY_INFO)]
 
 
+def _estimator_block(sysid: int, t, s, epoch_us: int) -> Block:
+    """ESTIMATOR_STATUS with the horizontal and vertical position σ ``s (n, 3)`` N, E, D (m)."""
+    return make_block(mavlink.MAVLink_estimator_status_message, sysid, COMPID, epoch_us + _us(t), time_usec=_us(t),
+                      flags=_EST_FLAGS, pos_horiz_accuracy=np.hypot(s[:, 0], s[:, 1]), pos_vert_accuracy=s[:, 2])
+
+
 def _primary_extras(bundle: ExportBundle, rate_hz, names: dict[str, str]) -> list[Block]:
     """HIGHRES_IMU, ESTIMATOR_STATUS and NAMED_VALUE_FLOAT of the primary INS system."""
     sysid, out = FIRST_INS_SYSID, []
@@ -193,10 +200,7 @@ def _primary_extras(bundle: ExportBundle, rate_hz, names: dict[str, str]) -> lis
         t = bundle.sigma.t_s[idx]
         s = bundle.position_sigma_ned(t)
         if s is not None:
-            out.append(make_block(mavlink.MAVLink_estimator_status_message, sysid, COMPID,
-                                  bundle.epoch_us + _us(t), time_usec=_us(t), flags=_EST_FLAGS,
-                                  pos_horiz_accuracy=np.hypot(s[:, 0], s[:, 1]),
-                                  pos_vert_accuracy=s[:, 2]))
+            out.append(_estimator_block(sysid, t, s, bundle.epoch_us))
     for name, ref in names.items():
         group, key = ref.split(":", 1)
         ts = getattr(bundle, group)
@@ -243,6 +247,8 @@ def tlog_blocks(bundle: ExportBundle, rate_hz: float | None = 10.0) -> tuple[lis
                                   alt0)
             blocks += sb
             clamped += c
+            if k > 0 and getattr(sol, "sigma_pos_ned_m", None) is not None:
+                blocks.append(_estimator_block(sysid, t, solution_sigma_ned(bundle, sol, t), bundle.epoch_us))
         blocks.append(_sim_state_block(sysid, bundle, idx))
         if k == 0:
             blocks += _primary_extras(bundle, rate_hz, names)
