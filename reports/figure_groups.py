@@ -66,7 +66,10 @@ def aided(run) -> list:
         return []
     from reports import plots_errors as pe
 
-    return [pe.aided_sigma(run.aided)]
+    figs = [pe.aided_sigma(run.aided)]
+    if "nees" in run.aided:
+        figs.append(pe.aided_consistency(run.aided))
+    return figs
 
 
 #: group -> function of a RunData returning its figures (report order)

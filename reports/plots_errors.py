@@ -252,6 +252,9 @@ def aided_sigma(a: dict) -> Fig:
     ax.plot(tt, y, lw=1.2, color="k", label="σ horizontal, true error")
     tt, y = _thin(t, np.asarray(a["sigma_h_filter_m"], float))
     ax.plot(tt, y, lw=1.0, ls="--", color="#1f77b4", label="σ horizontal, filter's own")
+    if "mc_rms_horizontal_m" in a:
+        tt, y = _thin(np.asarray(a["mc_t_s"], float), np.asarray(a["mc_rms_horizontal_m"], float))
+        ax.plot(tt, y, lw=0, marker=".", ms=1.6, color="#2ca02c", label="Monte Carlo RMS horizontal error")
     top = float(np.nanmax(a["r95_true_m"])) if len(t) else 1.0
     for lim, name in ((556.0, "RNP 0.3"), (1852.0, "RNP 1"), (3704.0, "RNP 2")):
         if lim < 3 * top:
@@ -263,5 +266,29 @@ def aided_sigma(a: dict) -> Fig:
     ax.grid(True, lw=0.3, which="both", alpha=0.5)
     ax.margins(x=0)
     ax.legend(fontsize=6, loc="upper left")
+    mc_txt = "; dots: the RMS horizontal error of the filter Monte Carlo" if "mc_rms_horizontal_m" in a else ""
     return finish(fig, "aided_sigma", "GNSS-aided navigation (closed-loop covariance): the true error's horizontal σ "
-                  "and 95 % radius and the filter's own σ; GNSS outages shaded.")
+                  f"and 95 % radius and the filter's own σ{mc_txt}; GNSS outages shaded.")
+
+
+def aided_consistency(a: dict) -> Fig:
+    """Run-averaged NEES and NIS of the aided Monte Carlo at each GNSS update against LinCov,
+    divided by their degrees of freedom, with the χ² band; the NEES against the filter's own
+    covariance for comparison."""
+    t = np.asarray(a["update_t_s"], float)
+    fig = new_figure(3.0)
+    axes = fig.subplots(1, 2, sharex=True)
+    for ax, key, band, name in ((axes[0], "nees", a["nees_band"], "NEES"), (axes[1], "nis", a["nis_band"], "NIS")):
+        lo, hi = (float(x) for x in np.asarray(band))
+        dof = 0.5 * (lo + hi)  # the band is nearly symmetric about the dof for many runs
+        ax.axhspan(lo / dof, hi / dof, color="#e8e8e8", lw=0, zorder=0)
+        ax.plot(t, np.asarray(a[key], float) / dof, lw=0, marker=".", ms=1.4, color="k", label=f"{name} vs LinCov")
+        ax.plot(t, np.asarray(a[key + "_filter"], float) / dof, lw=0, marker=".", ms=1.0, color="#1f77b4",
+                alpha=0.6, label=f"{name} vs the filter's own")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel(f"{name} / dof (-)")
+        ax.grid(True, lw=0.3, which="both", alpha=0.5)
+        ax.legend(fontsize=6, loc="upper left")
+    return finish(fig, "aided_consistency", "Filter Monte Carlo against LinCov: run-averaged NEES (after each update) "
+                  "and NIS per degree of freedom, with their 99 % χ² band (grey); blue: against the filter's own "
+                  "covariance (above the band: the filter is overconfident).")

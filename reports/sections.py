@@ -313,6 +313,7 @@ def budget_section(run, led: Ledger, figs: list) -> dict:
 
 AIDED_COLUMNS = (("start", "start_s", "s"), ("duration", "duration_s", "s"),
                  ("σ_h start", "sigma_horizontal_start_m", "m"), ("σ_h end", "sigma_horizontal_end_m", "m"),
+                 ("MC RMS end", "rms_horizontal_end_m", "m"), ("MC max", "max_horizontal_m", "m"),
                  ("R95 end", "r95_horizontal_end_m", "m"), ("distance", "distance_flown_m", "m"),
                  ("σ_h / distance", "error_percent_of_distance", "%"), ("to RNP 0.3", "time_to_rnp_0_3_s", "s"),
                  ("to RNP 1", "time_to_rnp_1_s", "s"))
@@ -340,9 +341,30 @@ def aided_section(run, led: Ledger, figs: list) -> dict:
         if a.get("outage_max_sigma_horizontal_rms_m") is not None else None,
         {"label": "final σ_h (true error)", "unit": "m",
          "value": led.add(a["sigma_horizontal_m"]["final"], "metrics.json: aided.sigma_horizontal_m.final")},
+        {"label": "Monte Carlo: RMS over runs and outages of each outage's max horizontal error", "unit": "m",
+         "value": led.add(a["outage_max_horizontal_rms_m"], "metrics.json: aided.outage_max_horizontal_rms_m")}
+        if a.get("outage_max_horizontal_rms_m") is not None else None,
     ) if r]
+    c, mc = a.get("consistency"), a.get("monte_carlo")
+    if isinstance(c, dict) and isinstance(mc, dict):
+        fs = c.get("filter_self") or {}
+        summary += [
+            {"label": "Monte Carlo runs used", "unit": f"of {mc['runs']}",
+             "value": led.add(mc["runs_used"], "metrics.json: aided.monte_carlo.runs_used")},
+            {"label": f"NEES vs LinCov in its {100 * c['band_level']:g} % band", "unit": "share of updates",
+             "value": led.add(c["nees_fraction_in_band"], "metrics.json: aided.consistency.nees_fraction_in_band")},
+            {"label": f"NIS vs LinCov in its {100 * c['band_level']:g} % band", "unit": "share of updates",
+             "value": led.add(c["nis_fraction_in_band"], "metrics.json: aided.consistency.nis_fraction_in_band")},
+            {"label": "NEES vs the filter's own covariance in band", "unit": "share of updates",
+             "value": led.add(fs["nees_fraction_in_band"],
+                              "metrics.json: aided.consistency.filter_self.nees_fraction_in_band")}
+            if "nees_fraction_in_band" in fs else None]
+        summary = [r for r in summary if r]
     conf = a.get("config") or {}
-    return {"present": True, "summary": summary, "columns": [(l_, u) for l_, _, u in AIDED_COLUMNS], "rows": rows,
+    verdict = None
+    if isinstance(c, dict):
+        verdict = {"lincov": bool(c.get("passed")), "filter": bool((c.get("filter_self") or {}).get("consistent"))}
+    return {"present": True, "summary": summary, "verdict": verdict, "columns": [(l_, u) for l_, _, u in AIDED_COLUMNS], "rows": rows,
             "budget": budget_rows, "budget_outage": (b.get("outage") + 1) if b.get("outage") is not None else None,
             "filter": conf.get("filter_grade") or "the truth's own model", "figures": figs}
 

@@ -155,6 +155,10 @@ def test_aided_solution_in_the_tlog_and_the_mcap(tmp_path):
     s = np.array([[x["pos_n_m"], x["pos_e_m"], x["pos_d_m"]] for x in sig])
     assert np.allclose(cov[:, 0], s[:, 1] ** 2) and np.allclose(cov[:, 4], s[:, 0] ** 2)
     assert fixes[0]["position_covariance_type"] == 2
+    # the report's aided section says what the Monte Carlo found, with its figures and numbers
+    html = (out / "report.html").read_text()
+    assert "it agrees with LinCov" in html and "aided_consistency" in html and "MC RMS end" in html
+    assert f"{m['aided']['consistency']['nees_fraction_in_band']:.4g}"[:4] in html
 
 
 def test_bad_aided_runs_one_line_exit_2(tmp_path):

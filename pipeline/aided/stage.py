@@ -147,8 +147,9 @@ class AidedRecord(Record):
         out = {"aided.npz": a}
         mc, c = self.mc, self.consistency
         if mc is not None:
-            hz, vt = _position_errors(mc, self.truth)
+            hz, vt = _after_updates(mc, self.truth)
             ok = mc.alive
+            # RMS over runs, after the update at an output epoch that has one (as LinCov's σ)
             a.update({"mc_t_s": mc.t_s, "mc_rms_horizontal_m": np.sqrt(np.mean(hz[ok] ** 2, axis=0)),
                       "mc_rms_vertical_m": np.sqrt(np.mean(vt[ok] ** 2, axis=0)),
                       "mc_samples_horizontal_m": hz[np.flatnonzero(ok)[:5]],
@@ -174,8 +175,24 @@ def _position_errors(mc: fm.FilterMonteCarlo, truth) -> tuple[np.ndarray, np.nda
     return position_error_m(mc.err, truth, mc.out_every)
 
 
+def _after_updates(mc: fm.FilterMonteCarlo, truth) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_position_errors` with the errors just after the update at each output epoch that
+    has one (the outputs hold those just before): comparable with LinCov's σ after updates."""
+    from pipeline.ins.replica import position_error_m
+
+    err = mc.err.copy()
+    k = np.rint(mc.update_t_s / (mc.t_s[1] - mc.t_s[0])).astype(int) if len(mc.t_s) > 1 else np.zeros(0, int)
+    on = (k < len(mc.t_s)) & (np.abs(mc.t_s[np.minimum(k, len(mc.t_s) - 1)] - mc.update_t_s) < 1e-6)
+    post = mc.post.copy()
+    post[~mc.alive] = np.nan
+    if mc.err.shape[-1] == 9 and np.isnan(mc.err[..., 8]).all():
+        post[..., 8] = np.nan
+    err[:, k[on]] = post[:, on]
+    return position_error_m(err, truth, mc.out_every)
+
+
 def _rms_h(mc, truth) -> np.ndarray:
-    hz, _ = _position_errors(mc, truth)
+    hz, _ = _after_updates(mc, truth)
     return np.sqrt(np.mean(hz[mc.alive] ** 2, axis=0))
 
 
