@@ -165,3 +165,51 @@ def test_filter_covariance_is_the_true_error_covariance_when_the_models_agree_an
 def test_bad_aiding_input_is_refused_before_any_work(aiding, key):
     with pytest.raises(UserError, match=key):
         make_config(aiding=aiding, duration_s=600.0)
+
+
+def test_compiled_lincov_matches_a_dense_reference_on_a_maneuvering_flight():
+    """The compiled pass (structured discretization, expanded Joseph update) against the plain
+    recursion written here with the dense Van Loan discretization (covariance.discretize), a
+    mistuned filter (industrial MEMS model on a tactical IMU) and velocity aiding, on the canned
+    f16 flight: P_true and P_filter within 1e-8 of the σ products (the two discretizations agree
+    to ~1e-10 over the flight)."""
+    from pipeline.errors.imu_grades import parse_imu_section
+    from pipeline.flight.canned import load_canned
+    from pipeline.model.covariance import augment, discretize
+
+    traj = load_canned("f16_short").slice(0, 3001)  # the first minute at 50 Hz: the pull-up and rolls
+    cfg = make_config(imu={"grade": "tactical"}, aiding={"gnss_pos_sigma_m": 2.0}, analysis={"states": 9},
+                      rate_hz=50.0, duration_s=60.0)
+    cov = run_stage("covariance", cfg, {"truth": record_of(traj, cfg.scenario)})
+    sm = cov.step_model
+    filt = parse_imu_section({"grade": "industrial_mems"}, "x")
+    meas, counts = schedule(sm.t_s - sm.t_s[0], 2.0, [{"start_s": 20.0, "duration_s": 15.0}])
+    res = lc.run(sm, cfg.sources, filt, meas, counts, (2.0, 2.0, 3.0), 0.1, budget=False)
+    at, af = augment(sm, cfg.sources), augment(sm, filt)
+    dt = np.diff(sm.t_s)
+    Phit, Qdt = discretize(at.F, at.Qc, dt, sm.config)
+    Phif, Qdf = discretize(af.F, af.Qc, dt, sm.config)
+    mt, mf = len(at.labels), len(af.labels)
+    N = np.zeros((mt, mf))
+    for j, lab in enumerate(af.labels):
+        if lab in at.labels:
+            N[at.labels.index(lab), j] = 1.0
+    Pt, Pf = at.P0.copy(), af.P0.copy()
+    worst = 0.0
+    for k in range(sm.n_steps + 1):
+        if k:
+            Pt = Phit[k - 1] @ Pt @ Phit[k - 1].T + Qdt[k - 1]
+            Pf = Phif[k - 1] @ Pf @ Phif[k - 1].T + Qdf[k - 1]
+        if meas[k]:
+            Ht = lc.measurement_matrix(sm, k, mt, True)
+            Hf = lc.measurement_matrix(sm, k, mf, True)
+            R = lc.noise_matrix((2.0, 2.0, 3.0), 0.1, 9, int(counts[k]))
+            K = Pf @ Hf.T @ np.linalg.inv(Hf @ Pf @ Hf.T + R)
+            A = np.eye(mt) - N @ K @ Ht
+            Pt = A @ Pt @ A.T + N @ K @ R @ K.T @ N.T
+            B = np.eye(mf) - K @ Hf
+            Pf = B @ Pf @ B.T + K @ R @ K.T
+        for got, ref in ((res.P_true[k], Pt[:9, :9]), (res.P_filter[k], Pf[:9, :9])):
+            d = np.sqrt(np.outer(np.diag(ref), np.diag(ref)))
+            worst = max(worst, float(np.max(np.abs(got - ref) / np.where(d > 0, d, 1.0))))
+    assert worst < 1e-8, worst

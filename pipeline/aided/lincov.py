@@ -28,7 +28,10 @@ import numpy as np
 
 from pipeline.errors.sources import ErrorSources
 from pipeline.model import earth_cs
-from pipeline.model.covariance import Augmented, StepModel, augment, discretize
+import numba
+
+from pipeline.model import covariance as cv
+from pipeline.model.covariance import Augmented, StepModel, augment
 
 
 @dataclass(frozen=True, eq=False)
@@ -117,93 +120,203 @@ def embed(aug_part: Augmented, labels: tuple) -> tuple[np.ndarray, np.ndarray]:
     return P0, Qc
 
 
+@numba.njit(cache=True)
+def _discrete(A, B, d, Qn, q, dtk, b, Phi, Qd, Phis):
+    """Φ, Q_d of one step (:mod:`pipeline.model.covariance` structured series with scaling and
+    squaring); ``Phis[i]`` the sub-step transitions of the squarings (for more noise parts);
+    returns ``(Phi, Qd, squarings, h, K)``."""
+    s, K = cv.substeps(b)
+    h = dtk / 2.0**s
+    cv.structured_phi(A, B, d, h, K, Phi)
+    cv.structured_qd(A, B, d, Qn, q, h, K, Qd)
+    for i in range(s):
+        Phis[i] = Phi
+        Qd = Phi @ Qd @ Phi.T + Qd
+        Phi = Phi @ Phi
+    return Phi, Qd, s, h, K
+
+
+@numba.njit(cache=True)
+def _update(P, Kg, hcol, hval, S):
+    """``P − X − Xᵀ + K S Kᵀ`` with ``X = K H P`` (``H`` one nonzero per row: ``hcol, hval``):
+    ``(I − K H) P (I − K H)ᵀ + K R Kᵀ`` when ``S = H P Hᵀ + R`` (Joseph form, expanded)."""
+    m = P.shape[0]
+    p = hcol.shape[0]
+    HP = np.empty((p, m))
+    for i in range(p):
+        for j in range(m):
+            HP[i, j] = hval[i] * P[hcol[i], j]
+    X = Kg @ HP
+    out = P - X - X.T + Kg @ S @ Kg.T
+    return 0.5 * (out + out.T)
+
+
+@numba.njit(cache=True)
+def _hph(P, hcol, hval):
+    p = hcol.shape[0]
+    out = np.empty((p, p))
+    for i in range(p):
+        for j in range(p):
+            out[i, j] = hval[i] * hval[j] * P[hcol[i], hcol[j]]
+    return out
+
+
+@numba.njit(cache=True)
+def _kernel(At, Bt, dt_, Qnt, qt, bt, Af, Bf, df, Qnf, qf, bf, same, dts, P0t, P0f, measured, hcol, hval_k,
+            rdiag, tmap, n, Qn_parts, q_parts, has_q, P0_parts, budget):
+    S = dts.shape[0]
+    mt = n + dt_.shape[1]
+    mf = n + df.shape[1]
+    p = hcol.shape[0]
+    E = 0
+    for k in range(S + 1):
+        if measured[k]:
+            E += 1
+    out_t = np.empty((S + 1, n, n))
+    pri_t = np.empty((S + 1, n, n))
+    out_f = np.empty((S + 1, n, n))
+    gains = np.empty((E, mf, p))
+    Sf_all = np.empty((E, p, p))
+    St_all = np.empty((E, p, p))
+    C = P0_parts.shape[0]
+    Pc = np.zeros((C + 1, mt, mt))
+    for c in range(C):
+        Pc[c] = P0_parts[c]
+    out_c = np.empty((C + 1, S + 1, n, n)) if budget else np.empty((0, 0, n, n))
+    pri_c = np.empty((C + 1, S + 1, n, n)) if budget else np.empty((0, 0, n, n))
+    Pt = P0t.copy()
+    Pf = P0f.copy()
+    Phi = np.empty((mt, mt))
+    Qd = np.empty((mt, mt))
+    Phis = np.empty((40, mt, mt))
+    Phif = np.empty((mf, mf))
+    Qdf = np.empty((mf, mf))
+    Phisf = np.empty((40, mf, mf))
+    Qc = np.empty((mt, mt))
+    hval = np.empty(p)
+    j = 0
+    for k in range(S + 1):
+        if k > 0:
+            Phi_, Qd_, s, h, K = _discrete(At[k - 1], Bt[k - 1], dt_[k - 1], Qnt[k - 1], qt[k - 1], dts[k - 1],
+                                           bt[k - 1], Phi, Qd, Phis)
+            Pt = Phi_ @ Pt @ Phi_.T + Qd_
+            Pt = 0.5 * (Pt + Pt.T)
+            if same:
+                Pf = Pt.copy()
+            else:
+                Phif_, Qdf_, _, _, _ = _discrete(Af[k - 1], Bf[k - 1], df[k - 1], Qnf[k - 1], qf[k - 1], dts[k - 1],
+                                                 bf[k - 1], Phif, Qdf, Phisf)
+                Pf = Phif_ @ Pf @ Phif_.T + Qdf_
+                Pf = 0.5 * (Pf + Pf.T)
+            if budget:
+                for c in range(C + 1):
+                    Pc[c] = Phi_ @ Pc[c] @ Phi_.T
+                    if c < C and has_q[c]:
+                        cv.structured_qd(At[k - 1], Bt[k - 1], dt_[k - 1], Qn_parts[c, k - 1], q_parts[c, k - 1],
+                                         h, K, Qc)
+                        Qx = Qc.copy()
+                        for i in range(s):
+                            Qx = Phis[i] @ Qx @ Phis[i].T + Qx
+                        Pc[c] += Qx
+        pri_t[k] = Pt[:n, :n]
+        if budget:
+            for c in range(C + 1):
+                pri_c[c, k] = Pc[c, :n, :n]
+        if measured[k]:
+            for i in range(p):
+                hval[i] = hval_k[k, i]
+            R = np.diag(rdiag[k])
+            Sf = _hph(Pf, hcol, hval) + R
+            St = _hph(Pt, hcol, hval) + R
+            PHt = np.empty((mf, p))
+            for a in range(mf):
+                for b in range(p):
+                    PHt[a, b] = Pf[a, hcol[b]] * hval[b]
+            Kf = PHt @ np.linalg.inv(Sf)
+            NK = np.zeros((mt, p))
+            for a in range(mf):
+                if tmap[a] >= 0:
+                    NK[tmap[a]] = Kf[a]
+            gains[j] = Kf
+            Sf_all[j] = Sf
+            St_all[j] = St
+            Pt = _update(Pt, NK, hcol, hval, St)
+            Pf = Pt.copy() if same else _update(Pf, Kf, hcol, hval, Sf)
+            if budget:
+                for c in range(C + 1):
+                    Sc = _hph(Pc[c], hcol, hval)
+                    if c == C:
+                        Sc = Sc + R
+                    Pc[c] = _update(Pc[c], NK, hcol, hval, Sc)
+            j += 1
+        out_t[k] = Pt[:n, :n]
+        out_f[k] = Pf[:n, :n]
+        if budget:
+            for c in range(C + 1):
+                out_c[c, k] = Pc[c, :n, :n]
+    return out_t, pri_t, out_f, gains, Sf_all, St_all, out_c, pri_c
+
+
+def measurement_rows(n: int, vel: bool) -> np.ndarray:
+    """The state column each GNSS row measures: position north, east (, down), then velocity."""
+    cols = [3, 4] + ([8] if n == 9 else [])
+    if vel:
+        cols += [0, 1, 2][: (3 if n == 9 else 2)]
+    return np.array(cols, np.int64)
+
+
 def run(sm: StepModel, truth: ErrorSources, filt: ErrorSources, measured: np.ndarray, counts: np.ndarray,
         pos_sigma_m, vel_sigma_mps: float, budget: bool = True, P0: np.ndarray | None = None) -> LinCovResult:
     """LinCov along ``sm``: ``measured (S+1,)`` boundaries with a GNSS update (``counts`` epochs
     averaged into each).  ``P0``: the initial augmented covariance of both (same models only;
-    default: the sources' own)."""
+    default: the sources' own).  One compiled pass over the steps (structured discretization,
+    propagation, updates and, with ``budget``, every part of the budget with the same gains)."""
     n, S = sm.config.states, sm.n_steps
     dt = np.diff(sm.t_s)
     at = augment(sm, truth)
-    Phi_t, Qd_t = discretize(at.F, at.Qc, dt, sm.config)
-    if filt is truth:  # the same model: the same discretization
-        af, Phi_f, Qd_f = at, Phi_t, Qd_t
-    else:
-        af = augment(sm, filt)
-        Phi_f, Qd_f = discretize(af.F, af.Qc, dt, sm.config)
+    st = cv.structured(at, dt, sm.config)
+    same = filt is truth
+    af, sf = (at, st) if same else (augment(sm, filt), None)
+    if sf is None:
+        sf = cv.structured(af, dt, sm.config)
     mt, mf = len(at.labels), len(af.labels)
-    N = np.zeros((mt, mf))
-    for j, lab in enumerate(af.labels):
-        if lab in at.labels:
-            N[at.labels.index(lab), j] = 1.0
+    tmap = np.array([at.labels.index(lab) if lab in at.labels else -1 for lab in af.labels], np.int64)
     vel = vel_sigma_mps > 0
-    # budget parts: the initial errors, each process source, the measurement noise
-    parts_P0, parts_Qd = {}, {}
-    if budget:
-        for name, comp in truth.components().items():
-            P0c, Qcc = embed(augment(sm, comp), at.labels)
-            parts_P0[name] = P0c
-            parts_Qd[name] = discretize(at.F, Qcc, dt, sm.config)[1] if np.any(Qcc) else None
-    names = list(parts_P0) + (["gnss.noise"] if budget else [])
-    C = len(names)
-    Pc = np.zeros((C, mt, mt))
-    for i, name in enumerate(names[:len(parts_P0)]):
-        Pc[i] = parts_P0[name]
-    Pt, Pf = (at.P0.copy(), af.P0.copy()) if P0 is None else (np.array(P0, float), np.array(P0, float))
-    It, If = np.eye(mt), np.eye(mf)
-    out_t = np.empty((S + 1, n, n))
-    pri_t = np.empty((S + 1, n, n))
-    out_f = np.empty((S + 1, n, n))
-    out_c = np.empty((C, S + 1, n, n)) if budget else None
-    pri_c = np.empty((C, S + 1, n, n)) if budget else None
-
     metres = _metres(sm)
-    gains, S_f, S_t, R_all = [], [], [], []
-
-    def update(k, Pt, Pf, Pc):
-        Ht = measurement_matrix(sm, k, mt, vel, metres)
-        Hf = measurement_matrix(sm, k, mf, vel, metres)
-        R = noise_matrix(pos_sigma_m, vel_sigma_mps, n, int(counts[k]))
-        Sf = Hf @ Pf @ Hf.T + R
-        K = Pf @ Hf.T @ np.linalg.inv(Sf)
-        gains.append(K)
-        S_f.append(Sf)
-        S_t.append(Ht @ Pt @ Ht.T + R)
-        R_all.append(R)
-        A = It - N @ K @ Ht
-        NK = N @ K
-        Pt = A @ Pt @ A.T + NK @ R @ NK.T
-        B = If - K @ Hf
-        Pf = B @ Pf @ B.T + K @ R @ K.T
-        if budget:
-            Pc = A @ Pc @ A.T
-            Pc[-1] += NK @ R @ NK.T
-        return Pt, Pf, Pc
-
-    pri_t[0] = Pt[:n, :n]
+    hcol = measurement_rows(n, vel)
+    p = len(hcol)
+    hval = np.ones((S + 1, p))
+    hval[:, 0], hval[:, 1] = metres[:, 0], metres[:, 1]
+    if n == 9:
+        hval[:, 2] = -1.0
+    rd = np.diag(noise_matrix(pos_sigma_m, vel_sigma_mps, n, 1))
+    rdiag = rd[None, :] / np.maximum(np.asarray(counts, float), 1.0)[:, None]
+    names = []
+    C = 0
+    Qn_p = np.zeros((0, S, n, n))
+    q_p = np.zeros((0, S, mt - n))
+    P0_p = np.zeros((0, mt, mt))
+    has_q = np.zeros(0, np.bool_)
     if budget:
-        pri_c[:, 0] = Pc[:, :n, :n]
-    if measured[0]:
-        Pt, Pf, Pc = update(0, Pt, Pf, Pc)
-    out_t[0], out_f[0] = Pt[:n, :n], Pf[:n, :n]
-    if budget:
-        out_c[:, 0] = Pc[:, :n, :n]
-    for k in range(S):
-        Pt = Phi_t[k] @ Pt @ Phi_t[k].T + Qd_t[k]
-        Pf = Phi_f[k] @ Pf @ Phi_f[k].T + Qd_f[k]
-        if budget:
-            Pc = Phi_t[k] @ Pc @ Phi_t[k].T
-            for i, name in enumerate(names[:len(parts_P0)]):
-                if parts_Qd[name] is not None:
-                    Pc[i] += parts_Qd[name][k]
-        pri_t[k + 1] = Pt[:n, :n]
-        if budget:
-            pri_c[:, k + 1] = Pc[:, :n, :n]
-        if measured[k + 1]:
-            Pt, Pf, Pc = update(k + 1, Pt, Pf, Pc)
-        out_t[k + 1], out_f[k + 1] = Pt[:n, :n], Pf[:n, :n]
-        if budget:
-            out_c[:, k + 1] = Pc[:, :n, :n]
+        comps = truth.components()
+        names = list(comps) + ["gnss.noise"]
+        C = len(comps)
+        Qn_p = np.zeros((C, S, n, n))
+        q_p = np.zeros((C, S, mt - n))
+        P0_p = np.zeros((C, mt, mt))
+        has_q = np.zeros(C, np.bool_)
+        for i, comp in enumerate(comps.values()):
+            P0c, Qcc = embed(augment(sm, comp), at.labels)
+            P0_p[i] = P0c
+            if np.any(Qcc):
+                has_q[i] = True
+                Qn_p[i] = Qcc[:, :n, :n]
+                q_p[i] = np.einsum("sii->si", Qcc)[:, n:]
+    Pt0, Pf0 = (at.P0, af.P0) if P0 is None else (np.array(P0, float), np.array(P0, float))
+    out_t, pri_t, out_f, gains, Sf, St, out_c, pri_c = _kernel(
+        st.A, st.B, st.d, st.Qn, st.q, st.bound, sf.A, sf.B, sf.d, sf.Qn, sf.q, sf.bound, same, dt,
+        np.ascontiguousarray(Pt0), np.ascontiguousarray(Pf0), np.asarray(measured, np.bool_), hcol, hval, rdiag,
+        tmap, n, Qn_p, q_p, has_q, P0_p, budget)
     sc = metres
     P_NE_t = out_t[:, 3:5, 3:5] * sc[:, None, 0:2] * sc[:, 0:2, None]
     P_NE_tp = pri_t[:, 3:5, 3:5] * sc[:, None, 0:2] * sc[:, 0:2, None]
@@ -211,9 +324,9 @@ def run(sm: StepModel, truth: ErrorSources, filt: ErrorSources, measured: np.nda
     sv = np.sqrt(np.maximum(out_t[:, 8, 8], 0.0)) if n == 9 else np.full(S + 1, np.nan)
     parts = {name: out_c[i] for i, name in enumerate(names)} if budget else {}
     parts_p = {name: pri_c[i] for i, name in enumerate(names)} if budget else {}
-    p = measurement_matrix(sm, 0, mf, vel, metres).shape[0]
-    stack = (lambda a: np.array(a) if a else np.zeros((0, mf, p)))
-    decay = np.exp(np.einsum("sii->si", af.F)[:, n:] * dt[:, None])
+    ub = np.flatnonzero(measured)
+    R_all = np.zeros((len(ub), p, p))
+    R_all[:, np.arange(p), np.arange(p)] = rdiag[ub]
+    decay = np.exp(-sf.d * dt[:, None])
     return LinCovResult(sm.t_s, out_t, pri_t, out_f, P_NE_t, P_NE_f, sv, measured, parts, at.labels, af.labels,
-                        P_NE_tp, parts_p, metres, stack(gains), np.array(S_f).reshape(-1, p, p),
-                        np.array(S_t).reshape(-1, p, p), np.array(R_all).reshape(-1, p, p), decay)
+                        P_NE_tp, parts_p, metres, gains, Sf, St, R_all, decay)

@@ -346,6 +346,13 @@ def _structured_step(A, B, d, Qn, q, h, K, Phi, Qd):
     ``F = [[A, B], [0, −diag(d)]]``, ``Qc = [[Qn, 0], [0, diag(q)]]`` (the form :func:`augment`
     builds), by the same Taylor series as :func:`discretize` but exploiting the zero block and
     the diagonal augmented dynamics.  Writes ``Phi (m, m)``, ``Qd (m, m)``."""
+    structured_phi(A, B, d, h, K, Phi)
+    structured_qd(A, B, d, Qn, q, h, K, Qd)
+
+
+@numba.njit(cache=True)
+def structured_phi(A, B, d, h, K, Phi):
+    """Φ of one (sub)step ``h`` of the structured system (:func:`_structured_step`), ``K`` terms."""
     n = A.shape[0]
     a = d.shape[0]
     m = n + a
@@ -354,9 +361,6 @@ def _structured_step(A, B, d, Qn, q, h, K, Phi, Qd):
     Ta = np.zeros((n, a))
     Pn_ = np.eye(n)
     Pa_ = np.zeros((n, a))
-    ea = np.empty(a)
-    for j in range(a):
-        ea[j] = 1.0
     for k in range(1, K + 1):
         Tn2 = np.zeros((n, n))
         Ta2 = np.zeros((n, a))
@@ -388,7 +392,15 @@ def _structured_step(A, B, d, Qn, q, h, K, Phi, Qd):
             Phi[i, n + j] = Pa_[i, j]
     for j in range(a):
         Phi[n + j, n + j] = np.exp(-d[j] * h)
-    # ---- Q_d = h Σ M_k/(k+1)!,  M_0 = Qc,  M_k = F h M + (F h M)ᵀ
+
+
+@numba.njit(cache=True)
+def structured_qd(A, B, d, Qn, q, h, K, Qd):
+    """Q_d of one (sub)step ``h`` of the structured system (:func:`_structured_step`):
+    ``Q_d = h Σ M_k/(k+1)!``, ``M_0 = Qc``, ``M_k = F h M + (F h M)ᵀ``."""
+    n = A.shape[0]
+    a = d.shape[0]
+    m = n + a
     M = np.zeros((m, m))
     for i in range(n):
         for j in range(n):
@@ -427,6 +439,22 @@ def _structured_step(A, B, d, Qn, q, h, K, Phi, Qd):
 
 
 @numba.njit(cache=True)
+def substeps(b):
+    """``(squarings, terms)`` for a step of bound ``b``: sub-step bound ≤ SUBSTEP_BOUND and
+    truncation ``b^(K+1)/(K+1)! < 1e-18``."""
+    s = 0
+    while b > 0.05:
+        b *= 0.5
+        s += 1
+    K = 1
+    term = b * b / 2.0
+    while term > 1e-18 and K < 30:
+        K += 1
+        term *= b / (K + 1)
+    return s, K
+
+
+@numba.njit(cache=True)
 def _propagate_structured(A, B, d, Qn, q, dt, bound, P0):
     """Fused discretization + ``P = Φ P Φᵀ + Q_d`` over all steps; returns ``(P_nav (S+1, n, n),
     var (S+1, m))``.  Scaling and squaring and the number of terms follow the same bound as
@@ -445,17 +473,7 @@ def _propagate_structured(A, B, d, Qn, q, dt, bound, P0):
     for i in range(m):
         var[0, i] = P[i, i]
     for k in range(S):
-        b = bound[k]
-        s = 0
-        while b > 0.05:
-            b *= 0.5
-            s += 1
-        # terms: b^(K+1)/(K+1)! < 1e-18
-        K = 1
-        term = b * b / 2.0
-        while term > 1e-18 and K < 30:
-            K += 1
-            term *= b / (K + 1)
+        s, K = substeps(bound[k])
         h = dt[k] / 2.0**s
         _structured_step(A[k], B[k], d[k], Qn[k], q[k], h, K, Phi, Qd)
         for _ in range(s):
@@ -591,17 +609,37 @@ class CovarianceResult:
                 "aug_labels": np.array(self.aug_labels, dtype=str)}
 
 
+@dataclass(frozen=True, eq=False)
+class Structured:
+    """An :class:`Augmented` system in the blocks the compiled propagation uses: ``A (S,n,n)``
+    navigation dynamics, ``B (S,n,a)`` augmented-state inputs, ``d (S,a)`` their decay rates,
+    ``Qn (S,n,n)`` navigation white noise, ``q (S,a)`` augmented driving noise, ``bound (S,)``
+    the sub-stepping bound of each step."""
+
+    A: np.ndarray
+    B: np.ndarray
+    d: np.ndarray
+    Qn: np.ndarray
+    q: np.ndarray
+    bound: np.ndarray
+
+
+def structured(aug: Augmented, dt: np.ndarray, config: ModelConfig, Qc: np.ndarray | None = None) -> Structured:
+    """The blocks of ``aug`` (with the process noise ``Qc`` instead of its own, if given)."""
+    n = config.states
+    Qc = aug.Qc if Qc is None else Qc
+    idx = np.arange(n, aug.F.shape[1])
+    c = np.ascontiguousarray
+    return Structured(c(aug.F[:, :n, :n]), c(aug.F[:, :n, n:]), c(-aug.F[:, idx, idx]), c(Qc[:, :n, :n]),
+                      c(Qc[:, idx, idx]), _spectral_bound(aug.F, dt, config))
+
+
 def propagate(sm: StepModel, sources: ErrorSources, step_s: float | None = None) -> CovarianceResult:
     """Covariance of the navigation errors caused by ``sources`` along the step model."""
     aug = augment(sm, sources)
-    n = sm.config.states
     dt = np.diff(sm.t_s)
-    bound = _spectral_bound(aug.F, dt, sm.config)
-    idx = np.arange(n, aug.F.shape[1])
-    Pn, var = _propagate_structured(
-        np.ascontiguousarray(aug.F[:, :n, :n]), np.ascontiguousarray(aug.F[:, :n, n:]),
-        np.ascontiguousarray(-aug.F[:, idx, idx]), np.ascontiguousarray(aug.Qc[:, :n, :n]),
-        np.ascontiguousarray(aug.Qc[:, idx, idx]), dt, bound, aug.P0)
+    st = structured(aug, dt, sm.config)
+    Pn, var = _propagate_structured(st.A, st.B, st.d, st.Qn, st.q, dt, st.bound, aug.P0)
     return _result(sm, aug, Pn, var, step_s if step_s is not None else float(np.median(dt)))
 
 
