@@ -74,6 +74,13 @@ def resolve(scn: Scenario) -> RunConfig:
     _check_combinations(scn, ins, where)
     if aiding is not None and aiding.runs is None:
         aiding = dataclasses.replace(aiding, runs=ins.runs)
+    if aiding is not None and aiding.baro_sigma_m > 0:
+        if analysis.model.states != 9:
+            raise UserError("a baro altitude measurement needs the vertical channel (analysis.states = 9)",
+                            f"{where('aiding')}.baro_sigma_m")
+        if analysis.model.baro_tau_s > 0:
+            raise UserError("the INS's own baro loop (analysis.baro_tau_s > 0) already uses the baro: give the "
+                            "baro to the filter or to the loop, not both", f"{where('aiding')}.baro_sigma_m")
     if aiding is not None and scn.is_stationary:
         dur = _nominal_duration_s(scn)
         for i, o in enumerate(aiding.outages):

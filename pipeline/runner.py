@@ -213,6 +213,13 @@ def summary(st: RunState, out: Path) -> str:
         top = sorted(contrib.items(), key=lambda kv: -kv[1].get("share_final", 0))[:3]
         lines.append("  top sources of final horizontal σ: " + ", ".join(
             f"{k} {100 * v.get('share_final', 0):.0f} %" for k, v in top))
+    ai = m.get("aided")
+    if ai and ai.get("outages"):
+        mc_part = (f", Monte Carlo {ai['outage_max_horizontal_rms_m']:.3g} m ({ai['monte_carlo']['runs_used']} runs, "
+                   f"{'agrees with' if ai['consistency']['passed'] else 'DISAGREES with'} LinCov)"
+                   if ai.get("outage_max_horizontal_rms_m") is not None else "")
+        lines.append(f"  aided: {len(ai['outages'])} GNSS outages, RMS of their max horizontal error: LinCov σ "
+                     f"{ai['outage_max_sigma_horizontal_rms_m']:.3g} m" + mc_part)
     checks = m.get("checks", [])
     if checks:
         failed = [c["name"] for c in checks if not c.get("pass")]

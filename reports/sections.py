@@ -336,6 +336,8 @@ def aided_section(run, led: Ledger, figs: list) -> dict:
                                                                       f".parts[\"{k}\"].share")} for k, v in parts]
     summary = [r for r in (
         {"label": "GNSS updates", "unit": "", "value": led.add(a["updates"], "metrics.json: aided.updates")},
+        {"label": "barometric altitude updates (through the outages)", "unit": "",
+         "value": led.add(a["baro_updates"], "metrics.json: aided.baro_updates")} if a.get("baro_updates") else None,
         {"label": "RMS over the outages of their max σ_h", "unit": "m",
          "value": led.add(a["outage_max_sigma_horizontal_rms_m"], "metrics.json: aided.outage_max_sigma_horizontal_rms_m")}
         if a.get("outage_max_sigma_horizontal_rms_m") is not None else None,

@@ -213,3 +213,41 @@ def test_compiled_lincov_matches_a_dense_reference_on_a_maneuvering_flight():
             d = np.sqrt(np.outer(np.diag(ref), np.diag(ref)))
             worst = max(worst, float(np.max(np.abs(got - ref) / np.where(d > 0, d, 1.0))))
     assert worst < 1e-8, worst
+
+
+def test_baro_in_the_filter_reaches_its_riccati_steady_state_at_rest():
+    """GNSS (position) and a biased barometric altitude every step at rest: the DARE solution of
+    the system augmented with the baro bias (Gauss-Markov) and the baro row
+    ``z = δh − b`` is a fixed point of the LinCov recursion (1e-9); its vertical variance is below
+    the GNSS-only steady state's."""
+    from pipeline.model.covariance import augment, discretize
+
+    cfg, _, cov = _setup(400.0, analysis={"states": 9}, rate_hz=1.0)
+    sm = cov.step_model
+    meas, counts = schedule(sm.t_s - sm.t_s[0], 1.0, [])
+    baro = lc.Baro(0.5, 15.0, 1800.0, meas, counts)
+    aug = lc.with_baro_bias(augment(sm, cfg.sources), 15.0, 1800.0)
+    m = len(aug.labels)
+    k = sm.n_steps - 1
+    Phi, Qd = discretize(aug.F[k:k + 1], aug.Qc[k:k + 1], np.diff(sm.t_s)[k:k + 1], sm.config)
+    H = np.vstack([lc.measurement_matrix(sm, k + 1, m, False), np.zeros(m)])
+    H[-1, 8], H[-1, m - 1] = 1.0, -1.0
+    R = np.diag([4.0, 4.0, 4.0, 0.25])
+    P = sl.solve_discrete_are(Phi[0].T, H.T, Qd[0], R)
+    fixed = lc.run(sm, cfg.sources, cfg.sources, meas, counts, (2.0, 2.0, 2.0), 0.0, budget=False, P0=P, baro=baro)
+    n = 9
+    d = np.sqrt(np.outer(np.diag(P[:n, :n]), np.diag(P[:n, :n])))
+    worst = max(float((np.abs(fixed.P_true_prior[i] - P[:n, :n]) / d).max()) for i in range(1, len(meas), 50))
+    assert worst < 1e-9, worst
+    # the steady state without the baro (DARE of the GNSS rows on the unaugmented system)
+    P_g = sl.solve_discrete_are(Phi[0][:m - 1, :m - 1].T, H[:3, :m - 1].T, Qd[0][:m - 1, :m - 1], R[:3, :3])
+    assert P[8, 8] < P_g[8, 8], (P[8, 8], P_g[8, 8])
+
+
+def test_bad_baro_aiding_one_line():
+    for aiding, analysis, what in (({"baro_sigma_m": 1.0}, {"states": 8}, "analysis.states = 9"),
+                                   ({"baro_sigma_m": 1.0}, {"states": 9, "baro_tau_s": 100.0}, "not both"),
+                                   ({"baro_bias_sigma_m": 5.0}, {"states": 9}, "baro_sigma_m > 0"),
+                                   ({"baro_sigma_m": -1.0}, {"states": 9}, "baro_sigma_m")):
+        with pytest.raises(UserError, match=what):
+            make_config(aiding={"gnss_pos_sigma_m": 2.0, **aiding}, analysis=analysis)

@@ -170,3 +170,19 @@ def test_bad_aided_runs_one_line_exit_2(tmp_path):
                         "--set", "aiding.runs=1"], capture_output=True, text=True)
     assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1 and "aiding.runs" in p.stderr, p.stderr
     assert not (tmp_path / "x" / "run.json").exists()
+
+
+def test_baro_in_the_filter_monte_carlo_agrees_with_lincov_and_holds_the_vertical():
+    """A biased barometric altitude (1 m noise at 2 Hz, 20 m Gauss-Markov bias, τ 30 min) measured
+    through the GNSS outages: the runs (their altimeter bias realized per run) agree with LinCov
+    (NEES, NIS with each update's own rows, chi-square), and the vertical σ at every outage end is
+    below the GNSS-only one."""
+    name = "f16_short"
+    baro = {"baro_sigma_m": 1.0, "baro_rate_hz": 2.0, "baro_bias_sigma_m": 20.0, "baro_bias_tau_s": 1800.0}
+    rec = _aided(_canned_config(name, {**AIDING, **baro}), load_canned(name))
+    m = rec.metrics()["aided"]
+    assert m["baro_updates"] > m["updates"] and m["consistency"]["passed"], m["consistency"]
+    assert "baro.bias" in m["budget_worst_outage_end"]["parts"] and "baro.noise" in m["budget_worst_outage_end"]["parts"]
+    plain = _aided(_canned_config(name, {**AIDING, "runs": 0}), load_canned(name)).metrics()["aided"]
+    for a, b in zip(m["outages"], plain["outages"]):
+        assert a["sigma_vertical_end_m"] < b["sigma_vertical_end_m"]

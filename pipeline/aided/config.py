@@ -11,6 +11,10 @@
     first_outage_s = 0.0                 # start of the first periodic outage (0: one period in)
     filter_grade = ""                    # the filter's own IMU model (a preset; "": the [imu] truth's)
     runs = 100                           # filter Monte Carlo runs (default: [ins] runs; 0: LinCov only)
+    baro_sigma_m = 0.0                   # barometric altitude measured by the filter: noise 1σ (0: none)
+    baro_rate_hz = 1.0                   # ... its rate (GNSS outages do not stop it)
+    baro_bias_sigma_m = 0.0              # ... its bias, first-order Gauss-Markov: σ (0: none) ...
+    baro_bias_tau_s = 3600.0             # ... and correlation time
 
     [[aiding.outage]]                    # explicit windows, by time or by segment
     start_s = 300.0                      # or: segment = "pullup" (starts when that segment starts)
@@ -36,6 +40,10 @@ AIDING_FIELDS = {
     "first_outage_s": Field(float, 0.0, 0.0, 1e7, doc="start of the first periodic outage, s (0 = one period in)"),
     "filter_grade": Field(str, "", doc="the filter's IMU model: a grade preset ('' = the [imu] truth's own)"),
     "outage": Field(list, [], doc="explicit outage windows [[aiding.outage]] (start_s or segment, duration_s)"),
+    "baro_sigma_m": Field(float, 0.0, 0.0, 1000.0, doc="barometric altitude in the filter: noise 1σ, m (0 = none)"),
+    "baro_rate_hz": Field(float, 1.0, 0.0, 100.0, min_exclusive=True, doc="barometric altitude rate, Hz"),
+    "baro_bias_sigma_m": Field(float, 0.0, 0.0, 1e4, doc="baro bias (Gauss-Markov) 1σ, m (0 = no bias state)"),
+    "baro_bias_tau_s": Field(float, 3600.0, 0.0, 1e7, min_exclusive=True, doc="baro bias correlation time, s"),
     "runs": Field(int, Derived("[ins] runs"), 0, 100000,
                   doc="Monte Carlo runs of the aided replicas (0 = LinCov only; otherwise at least 2)"),
 }
@@ -64,6 +72,10 @@ class AidingConfig:
     first_outage_s: float
     filter_grade: str
     runs: int | None  # None until resolved against [ins] (pipeline.config.resolve)
+    baro_sigma_m: float = 0.0
+    baro_rate_hz: float = 1.0
+    baro_bias_sigma_m: float = 0.0
+    baro_bias_tau_s: float = 3600.0
     where: str = "aiding"
 
 
@@ -108,6 +120,8 @@ def parse_aiding_section(table: dict, where: str, segment_names: tuple[str, ...]
     for a, b in zip(timed, timed[1:]):
         if b.start_s < a.start_s + a.duration_s:
             raise UserError(f"outage windows overlap ({a.start_s:g}+{a.duration_s:g} s and {b.start_s:g} s)", f"{where}.outage")
+    if d["baro_bias_sigma_m"] > 0 and not d["baro_sigma_m"] > 0:
+        raise UserError("a baro bias needs the baro measurement (baro_sigma_m > 0)", f"{where}.baro_bias_sigma_m")
     if d["runs"] == 1:
         raise UserError("expected 0 (no Monte Carlo) or at least 2 runs (a sample σ needs two)", f"{where}.runs")
     if d["filter_grade"]:
@@ -117,4 +131,5 @@ def parse_aiding_section(table: dict, where: str, segment_names: tuple[str, ...]
             raise UserError(f"unknown grade '{d['filter_grade']}'; presets: {', '.join(preset_names())}",
                             f"{where}.filter_grade")
     return AidingConfig(tuple(float(x) for x in pos), d["gnss_vel_sigma_mps"], d["gnss_rate_hz"], tuple(outages),
-                        d["outage_s"], d["period_s"], d["first_outage_s"], d["filter_grade"], d["runs"], where)
+                        d["outage_s"], d["period_s"], d["first_outage_s"], d["filter_grade"], d["runs"], d["baro_sigma_m"],
+                        d["baro_rate_hz"], d["baro_bias_sigma_m"], d["baro_bias_tau_s"], where)

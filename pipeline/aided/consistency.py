@@ -10,7 +10,7 @@ At every GNSS update ``j`` with ``N`` runs:
   ``S = H P⁻ Hᵀ + R`` (true or filter).
 
 When the prediction is right, ``N ε̄ ~ χ²(N n)`` (``n`` navigation states) and ``N ν̄ ~ χ²(N p)``
-(``p`` measurement rows): the two-sided band at :data:`BAND_LEVEL` holds the run-averaged
+(``p`` measurement rows of that update: GNSS and/or baro): the two-sided band at :data:`BAND_LEVEL` holds the run-averaged
 statistic at that share of the updates, and the test asks for at least
 :data:`MIN_FRACTION_IN_BAND` of them (the band is wider than the fraction asked for, so a right
 prediction passes with margin although consecutive updates are correlated).  The per-state test is
@@ -80,11 +80,15 @@ class AidedConsistency:
     p: int
     runs: int
     states: Consistency
+    nis_bands: np.ndarray = None  # (E, 2) each update's band (its rows: GNSS and/or baro)
 
     @staticmethod
     def fraction(x: np.ndarray, band) -> float:
-        x = x[np.isfinite(x)]
-        return float(np.mean((x >= band[0]) & (x <= band[1]))) if len(x) else 1.0
+        band = np.asarray(band, float)
+        lo, hi = (band[..., 0], band[..., 1])
+        ok = np.isfinite(x)
+        inside = (x >= lo) & (x <= hi)
+        return float(np.mean(inside[ok])) if ok.any() else 1.0
 
     @property
     def nees_fraction_in_band(self) -> float:
@@ -92,7 +96,7 @@ class AidedConsistency:
 
     @property
     def nis_fraction_in_band(self) -> float:
-        return self.fraction(self.nis, self.nis_band)
+        return self.fraction(self.nis, self.nis_bands)
 
     @property
     def passed(self) -> bool:
@@ -100,7 +104,7 @@ class AidedConsistency:
                     >= MIN_FRACTION_IN_BAND and self.states.passed)
 
     def filter_metrics(self) -> dict:
-        fn, fi = self.fraction(self.nees_filter, self.nees_band), self.fraction(self.nis_filter, self.nis_band)
+        fn, fi = self.fraction(self.nees_filter, self.nees_band), self.fraction(self.nis_filter, self.nis_bands)
         return {"nees_fraction_in_band": fn, "nis_fraction_in_band": fi,
                 "nees_mean": float(np.nanmean(self.nees_filter)), "nis_mean": float(np.nanmean(self.nis_filter)),
                 "consistent": bool(fn >= MIN_FRACTION_IN_BAND and fi >= MIN_FRACTION_IN_BAND)}
@@ -127,7 +131,10 @@ def check(mc, res, windows: list[dict], confidence: float) -> AidedConsistency:
     nees_f = run_mean(normalized_squares(post, res.P_filter[ub]))
     nis = run_mean(normalized_squares(z, res.innov_cov_true))
     nis_f = run_mean(normalized_squares(z, res.innov_cov_filter))
-    p = z.shape[-1]
+    dof = res.active.sum(axis=1)
+    p = int(dof.max()) if len(dof) else z.shape[-1]
+    bands = {int(d): chi2_band(int(d), N) for d in np.unique(dof)}
+    nis_bands = np.array([bands[int(d)] for d in dof]).reshape(-1, 2)
     # per-state checkpoints: the update that ends each outage, and evenly spaced updates
     tu = mc.update_t_s
     picks = set(np.unique(np.linspace(0, len(tu) - 1, CHECKPOINTS + 1).astype(int)[1:]).tolist())
@@ -140,4 +147,5 @@ def check(mc, res, windows: list[dict], confidence: float) -> AidedConsistency:
     e = prior[:, picks]
     states = sample_consistency(mc.mechanization, tu[picks], e.std(axis=0, ddof=1), e.mean(axis=0), sig, N,
                                 confidence)
-    return AidedConsistency(tu, nees, nis, nees_f, nis_f, chi2_band(n, N), chi2_band(p, N), n, p, N, states)
+    return AidedConsistency(tu, nees, nis, nees_f, nis_f, chi2_band(n, N), chi2_band(p, N), n, p, N, states,
+                            nis_bands)

@@ -43,7 +43,7 @@ from pipeline.ins.imu import NP, P_ABIAS, P_ASF, P_BARO, P_GBIAS, P_GSF, ImuIncr
 from pipeline.ins.jitmath import JIT, C_e_n_sc, rotvec_to_dcm
 
 # kinds of the filter's sensor states (how an estimate is fed back)
-K_GYRO, K_ACCEL, K_GYRO_SF, K_ACCEL_SF, K_GRAVITY, K_BARO = range(6)
+K_GYRO, K_ACCEL, K_GYRO_SF, K_ACCEL_SF, K_GRAVITY, K_BARO, K_BARO_AIDING = range(7)
 MEASUREMENT_CHILD = 2  # SeedSequence(seed, spawn_key=(run, 2)): the run's GNSS noise
 
 
@@ -60,6 +60,9 @@ def feedback_kinds(labels: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
         elif parts[0] == "gravity":
             kind.append(K_GRAVITY)
             axis.append(("xi", "zeta", "anomaly").index(parts[1]))
+        elif lab == "aiding.baro_bias":  # the baro altimeter measured by the filter: its compensation
+            kind.append(K_BARO_AIDING)  # corrects the measurement
+            axis.append(0)
         elif parts[0] == "baro":
             kind.append(K_BARO)
             axis.append(0)
@@ -119,13 +122,15 @@ def _feedback(mech, s, xh, n):
 
 
 @njit(**JIT)
-def filter_run(mech, kb, upd, K, metres, zsig, wz, decay, kind, axis, n, vel,
+def filter_run(mech, kb, upd, K, hcol, hval, rows_on, offs, baro_row, decay, kind, axis, n,
                dt, Cie, incr0, incr1, ref, h_ref, vmode, k1, k2, k3, s, P0r, Q, rng, active,
                dg_phi, dg_q, gD, out_every, OUT, lat_t, lon_t, h_t, v_t, Z, PRI, POST):
     """One closed-loop run over the boundaries ``kb (C+1,)`` (IMU epochs); ``upd (C+1,)`` the
-    update index at each boundary (−1: none); ``K (E, m_f, p)``, ``metres (E, 3)``, ``zsig (E,
-    p)`` noise σ and ``wz (E, p)`` this run's standard normals; ``decay (C, m_f − n)`` the filter
-    model's transition of each sensor state per step; ``kind, axis`` their feedback
+    update index at each boundary (−1: none); ``K (E, m_f, p)`` the gains, ``hcol (p, 2)``,
+    ``hval (E, p, 2)`` the rows (their navigation entry is used: a sensor bias of the aiding
+    itself is in ``offs``), ``rows_on (E, p)`` the rows measured, ``offs (E, p)`` this run's
+    measurement errors (noise, and minus the baro bias on ``baro_row``); ``decay (C, m_f − n)``
+    the filter model's transition of each sensor state per step; ``kind, axis`` their feedback
     (:func:`feedback_kinds`).  Fills ``Z (E, p)`` innovations, ``PRI, POST (E, 9)`` the errors
     before and after each update, ``OUT`` as the replica kernels do.  Returns −1 or the epoch
     of divergence."""
@@ -135,7 +140,7 @@ def filter_run(mech, kb, upd, K, metres, zsig, wz, decay, kind, axis, n, vel,
     gc = np.zeros(3)
     row = np.empty(9)
     C = np.empty((3, 3))
-    p = zsig.shape[1]
+    p = hcol.shape[0]
     z = np.empty(p)
     xh = np.empty(n + ms)
     M = gD.shape[0]
@@ -183,15 +188,15 @@ def filter_run(mech, kb, upd, K, metres, zsig, wz, decay, kind, axis, n, vel,
         _error_row(mech, s, ref[k], lat_t[k], lon_t[k], h_t[k], v_t[k], row, C)
         for i in range(9):
             PRI[j, i] = row[i]
-        z[0] = row[3] * metres[j, 0] + zsig[j, 0] * wz[j, 0]
-        z[1] = row[4] * metres[j, 1] + zsig[j, 1] * wz[j, 1]
-        q = 2
-        if n == 9:
-            z[2] = -row[8] + zsig[j, 2] * wz[j, 2]
-            q = 3
-        if vel:
-            for i in range(q):
-                z[q + i] = row[i] + zsig[j, q + i] * wz[j, q + i]
+        for i in range(p):
+            if rows_on[j, i]:
+                z[i] = hval[j, i, 0] * row[hcol[i, 0]] + offs[j, i]
+            else:
+                z[i] = 0.0
+        if baro_row >= 0 and rows_on[j, baro_row]:
+            for i in range(ms):
+                if kind[i] == 6:  # the filter's baro-bias estimate corrects the baro altitude
+                    z[baro_row] += comp[i]
         for i in range(p):
             Z[j, i] = z[i]
         for a in range(n + ms):
@@ -245,20 +250,38 @@ def vertical_of(model_config) -> tuple[str, float | None]:
     return "free", None
 
 
-def measurement_normals(seed: int, runs: int, shape: tuple[int, int]) -> np.ndarray:
-    """``(runs, E, p)`` standard normals of the GNSS noise, run ``r`` from
-    ``SeedSequence(seed, spawn_key=(r, MEASUREMENT_CHILD))``."""
-    out = np.empty((runs,) + tuple(shape))
+def measurement_errors(seed: int, runs: int, res, baro=None) -> np.ndarray:
+    """``(runs, E, p)`` measurement errors at the updates: ``σ w`` on every row (``σ`` of each
+    update, epochs averaged), and on the baro row minus the altimeter's bias, a Gauss-Markov
+    sampled exactly at the updates that measure it.  Run ``r`` draws from
+    ``SeedSequence(seed, spawn_key=(r, MEASUREMENT_CHILD))``: first the ``(E, p)`` noise normals,
+    then the bias' initial normal and one per later baro update."""
+    sig = np.sqrt(np.einsum("eii->ei", res.noise_cov))
+    E, p = sig.shape
+    out = np.empty((runs, E, p))
+    on_b = np.flatnonzero(res.active[:, res.baro_row]) if res.baro_row >= 0 else np.zeros(0, int)
+    biased = baro is not None and baro.bias_sigma_m > 0 and len(on_b)
+    if biased:
+        tb = res.t_s[np.flatnonzero(res.measured)][on_b]
+        phi = np.exp(-np.diff(tb) / baro.bias_tau_s)
     for r in range(runs):
         g = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(r, MEASUREMENT_CHILD))))
-        out[r] = g.standard_normal(shape)
+        out[r] = sig * g.standard_normal((E, p))
+        if biased:
+            w = g.standard_normal(len(on_b))
+            b = np.empty(len(on_b))
+            b[0] = baro.bias_sigma_m * w[0]
+            for i in range(1, len(on_b)):  # per baro update, not per sample: cheap
+                b[i] = phi[i - 1] * b[i - 1] + baro.bias_sigma_m * np.sqrt(1.0 - phi[i - 1] ** 2) * w[i]
+            out[r, on_b, res.baro_row] -= b
     return out
 
 
 def run(imu: ImuIncrements, sm, res, sources, runs: int, seed: int, output_interval_s: float = 1.0,
-        workers: int = 1, where: str = "aiding") -> FilterMonteCarlo:
+        workers: int = 1, where: str = "aiding", baro=None) -> FilterMonteCarlo:
     """``runs`` closed-loop runs along ``sm`` (the LinCov's step model) with the gains of ``res``
-    (:class:`pipeline.aided.lincov.LinCovResult`) and the truth error model ``sources``."""
+    (:class:`pipeline.aided.lincov.LinCovResult`), the truth error model ``sources`` and the
+    baro altimeter ``baro`` (:class:`pipeline.aided.lincov.Baro`) if the filter measures one."""
     n = sm.config.states
     mech = sm.config.mechanization
     vertical, tau = vertical_of(sm.config)
@@ -274,10 +297,9 @@ def run(imu: ImuIncrements, sm, res, sources, runs: int, seed: int, output_inter
     upd[ub] = np.arange(len(ub))
     K = np.ascontiguousarray(res.gains)
     E, _, p = K.shape
-    vel = p > (3 if n == 9 else 2)  # velocity rows after the position rows
-    metres = np.ascontiguousarray(res.metres[ub])
-    zsig = np.ascontiguousarray(np.sqrt(np.einsum("eii->ei", res.noise_cov))) if E else np.zeros((0, p))
-    wz = measurement_normals(seed, runs, (E, p))
+    offs = measurement_errors(seed, runs, res, baro)
+    hval = np.ascontiguousarray(res.h_values)
+    rows_on = np.ascontiguousarray(res.active)
     kind, axis = feedback_kinds(res.labels_filter[n:])
     decay = np.ascontiguousarray(res.filter_decay)
     tr = imu.truth
@@ -292,7 +314,8 @@ def run(imu: ImuIncrements, sm, res, sources, runs: int, seed: int, output_inter
     k1, k2, k3 = pr.gains
 
     def one(r):
-        diverged[r] = filter_run(m_code, kb, upd, K, metres, zsig, wz[r], decay, kind, axis, n, vel,
+        diverged[r] = filter_run(m_code, kb, upd, K, res.h_columns, hval, rows_on, offs[r], res.baro_row, decay, kind,
+                                 axis, n,
                                  pr.dt, pr.Cie, pr.incr[0], incr1, pr.ref, pr.h_ref, pr.vmode, k1, k2, k3, pr.S[r],
                                  pr.P[r], pr.Q, pr.rng(r), pr.active, pr.dg_phi, pr.dg_q, pr.gD, oe, pr.OUT[r],
                                  lat_t, lon_t, h_t, v_t, Z[r], PRI[r], POST[r])

@@ -60,6 +60,11 @@ class LinCovResult:
     innov_cov_true: np.ndarray = None  # (E, p, p) H_t P_t⁻ H_tᵀ + R: what they are
     noise_cov: np.ndarray = None  # (E, p, p) R of each update (epochs averaged: R / count)
     filter_decay: np.ndarray = None  # (S, m_f − n) each filter sensor state's transition over each step
+    active: np.ndarray = None  # (E, p) the rows measured at each update (GNSS, baro)
+    h_values: np.ndarray = None  # (E, p, 2) the rows' coefficients at each update (Measurements.matrices)
+    h_columns: np.ndarray = None  # (p, 2) the truth states they multiply
+    baro_row: int = -1  # the baro row (−1: none)
+    gnss_measured: np.ndarray = None  # (S+1,) boundaries with a GNSS update (``measured``: any update)
 
     @property
     def sigma_h_true_m(self) -> np.ndarray:
@@ -137,53 +142,72 @@ def _discrete(A, B, d, Qn, q, dtk, b, Phi, Qd, Phis):
 
 
 @numba.njit(cache=True)
-def _update(P, Kg, hcol, hval, S):
-    """``P − X − Xᵀ + K S Kᵀ`` with ``X = K H P`` (``H`` one nonzero per row: ``hcol, hval``):
-    ``(I − K H) P (I − K H)ᵀ + K R Kᵀ`` when ``S = H P Hᵀ + R`` (Joseph form, expanded)."""
+def _hp(P, hcol, hval, ar):
+    """``H P`` of the active rows ``ar`` (each row: two (column, value) entries)."""
+    q = ar.shape[0]
     m = P.shape[0]
-    p = hcol.shape[0]
-    HP = np.empty((p, m))
-    for i in range(p):
-        for j in range(m):
-            HP[i, j] = hval[i] * P[hcol[i], j]
-    X = Kg @ HP
+    out = np.zeros((q, m))
+    for i in range(q):
+        r = ar[i]
+        for t in range(2):
+            v = hval[r, t]
+            if v != 0.0:
+                c = hcol[r, t]
+                for j in range(m):
+                    out[i, j] += v * P[c, j]
+    return out
+
+
+@numba.njit(cache=True)
+def _hph(P, hcol, hval, ar):
+    HP = _hp(P, hcol, hval, ar)
+    q = ar.shape[0]
+    out = np.zeros((q, q))
+    for i in range(q):
+        for k in range(q):
+            r = ar[k]
+            for t in range(2):
+                v = hval[r, t]
+                if v != 0.0:
+                    out[i, k] += v * HP[i, hcol[r, t]]
+    return out
+
+
+@numba.njit(cache=True)
+def _update(P, Kg, hcol, hval, ar, S):
+    """``P − X − Xᵀ + K S Kᵀ`` with ``X = K H P``: ``(I − K H) P (I − K H)ᵀ + K R Kᵀ`` when
+    ``S = H P Hᵀ + R`` (Joseph form, expanded; rows ``ar`` of ``H``)."""
+    X = Kg @ _hp(P, hcol, hval, ar)
     out = P - X - X.T + Kg @ S @ Kg.T
     return 0.5 * (out + out.T)
 
 
 @numba.njit(cache=True)
-def _hph(P, hcol, hval):
-    p = hcol.shape[0]
-    out = np.empty((p, p))
-    for i in range(p):
-        for j in range(p):
-            out[i, j] = hval[i] * hval[j] * P[hcol[i], hcol[j]]
-    return out
-
-
-@numba.njit(cache=True)
-def _kernel(At, Bt, dt_, Qnt, qt, bt, Af, Bf, df, Qnf, qf, bf, same, dts, P0t, P0f, measured, hcol, hval_k,
-            rdiag, tmap, n, Qn_parts, q_parts, has_q, P0_parts, budget):
+def _kernel(At, Bt, dt_, Qnt, qt, bt, Af, Bf, df, Qnf, qf, bf, same, dts, P0t, P0f, active, hcol, hval_k,
+            rdiag, group, n_groups, tmap, n, Qn_parts, q_parts, has_q, P0_parts, budget):
     S = dts.shape[0]
     mt = n + dt_.shape[1]
     mf = n + df.shape[1]
     p = hcol.shape[0]
     E = 0
     for k in range(S + 1):
-        if measured[k]:
-            E += 1
+        for i in range(p):
+            if active[k, i]:
+                E += 1
+                break
     out_t = np.empty((S + 1, n, n))
     pri_t = np.empty((S + 1, n, n))
     out_f = np.empty((S + 1, n, n))
-    gains = np.empty((E, mf, p))
-    Sf_all = np.empty((E, p, p))
-    St_all = np.empty((E, p, p))
+    gains = np.zeros((E, mf, p))
+    Sf_all = np.zeros((E, p, p))
+    St_all = np.zeros((E, p, p))
     C = P0_parts.shape[0]
-    Pc = np.zeros((C + 1, mt, mt))
+    NP_ = C + n_groups
+    Pc = np.zeros((NP_, mt, mt))
     for c in range(C):
         Pc[c] = P0_parts[c]
-    out_c = np.empty((C + 1, S + 1, n, n)) if budget else np.empty((0, 0, n, n))
-    pri_c = np.empty((C + 1, S + 1, n, n)) if budget else np.empty((0, 0, n, n))
+    out_c = np.empty((NP_, S + 1, n, n)) if budget else np.empty((0, 0, n, n))
+    pri_c = np.empty((NP_, S + 1, n, n)) if budget else np.empty((0, 0, n, n))
     Pt = P0t.copy()
     Pf = P0f.copy()
     Phi = np.empty((mt, mt))
@@ -193,7 +217,7 @@ def _kernel(At, Bt, dt_, Qnt, qt, bt, Af, Bf, df, Qnf, qf, bf, same, dts, P0t, P
     Qdf = np.empty((mf, mf))
     Phisf = np.empty((40, mf, mf))
     Qc = np.empty((mt, mt))
-    hval = np.empty(p)
+    hval = np.empty((p, 2))
     j = 0
     for k in range(S + 1):
         if k > 0:
@@ -209,7 +233,7 @@ def _kernel(At, Bt, dt_, Qnt, qt, bt, Af, Bf, df, Qnf, qf, bf, same, dts, P0t, P
                 Pf = Phif_ @ Pf @ Phif_.T + Qdf_
                 Pf = 0.5 * (Pf + Pf.T)
             if budget:
-                for c in range(C + 1):
+                for c in range(NP_):
                     Pc[c] = Phi_ @ Pc[c] @ Phi_.T
                     if c < C and has_q[c]:
                         cv.structured_qd(At[k - 1], Bt[k - 1], dt_[k - 1], Qn_parts[c, k - 1], q_parts[c, k - 1],
@@ -220,87 +244,222 @@ def _kernel(At, Bt, dt_, Qnt, qt, bt, Af, Bf, df, Qnf, qf, bf, same, dts, P0t, P
                         Pc[c] += Qx
         pri_t[k] = Pt[:n, :n]
         if budget:
-            for c in range(C + 1):
+            for c in range(NP_):
                 pri_c[c, k] = Pc[c, :n, :n]
-        if measured[k]:
+        q = 0
+        for i in range(p):
+            if active[k, i]:
+                q += 1
+        if q > 0:
+            ar = np.empty(q, np.int64)
+            q = 0
             for i in range(p):
-                hval[i] = hval_k[k, i]
-            R = np.diag(rdiag[k])
-            Sf = _hph(Pf, hcol, hval) + R
-            St = _hph(Pt, hcol, hval) + R
-            PHt = np.empty((mf, p))
-            for a in range(mf):
-                for b in range(p):
-                    PHt[a, b] = Pf[a, hcol[b]] * hval[b]
-            Kf = PHt @ np.linalg.inv(Sf)
-            NK = np.zeros((mt, p))
+                if active[k, i]:
+                    ar[q] = i
+                    q += 1
+            for i in range(p):
+                hval[i, 0] = hval_k[k, i, 0]
+                hval[i, 1] = hval_k[k, i, 1]
+            R = np.zeros((q, q))
+            for i in range(q):
+                R[i, i] = rdiag[k, ar[i]]
+            hcol_f = hcol.copy()  # the filter's columns: the same states by label
+            for i in range(p):
+                for t in range(2):
+                    hcol_f[i, t] = tmap_inv_col(tmap, hcol[i, t], hval[i, t])
+            Sf = _hph(Pf, hcol_f, hval, ar) + R
+            St = _hph(Pt, hcol, hval, ar) + R
+            HPf = _hp(Pf, hcol_f, hval, ar)
+            Kf = HPf.T @ np.linalg.inv(Sf)
+            NK = np.zeros((mt, q))
             for a in range(mf):
                 if tmap[a] >= 0:
                     NK[tmap[a]] = Kf[a]
-            gains[j] = Kf
-            Sf_all[j] = Sf
-            St_all[j] = St
-            Pt = _update(Pt, NK, hcol, hval, St)
-            Pf = Pt.copy() if same else _update(Pf, Kf, hcol, hval, Sf)
+            for i in range(q):
+                for a in range(mf):
+                    gains[j, a, ar[i]] = Kf[a, i]
+            for i in range(p):
+                Sf_all[j, i, i] = 1.0
+                St_all[j, i, i] = 1.0
+            for i in range(q):
+                for l in range(q):
+                    Sf_all[j, ar[i], ar[l]] = Sf[i, l]
+                    St_all[j, ar[i], ar[l]] = St[i, l]
+            Pt = _update(Pt, NK, hcol, hval, ar, St)
+            Pf = Pt.copy() if same else _update(Pf, Kf, hcol_f, hval, ar, Sf)
             if budget:
-                for c in range(C + 1):
-                    Sc = _hph(Pc[c], hcol, hval)
-                    if c == C:
-                        Sc = Sc + R
-                    Pc[c] = _update(Pc[c], NK, hcol, hval, Sc)
+                for c in range(NP_):
+                    Sc = _hph(Pc[c], hcol, hval, ar)
+                    if c >= C:
+                        for i in range(q):
+                            if group[ar[i]] == c - C:
+                                Sc[i, i] += R[i, i]
+                    Pc[c] = _update(Pc[c], NK, hcol, hval, ar, Sc)
             j += 1
         out_t[k] = Pt[:n, :n]
         out_f[k] = Pf[:n, :n]
         if budget:
-            for c in range(C + 1):
+            for c in range(NP_):
                 out_c[c, k] = Pc[c, :n, :n]
     return out_t, pri_t, out_f, gains, Sf_all, St_all, out_c, pri_c
 
 
-def measurement_rows(n: int, vel: bool) -> np.ndarray:
-    """The state column each GNSS row measures: position north, east (, down), then velocity."""
-    cols = [3, 4] + ([8] if n == 9 else [])
-    if vel:
-        cols += [0, 1, 2][: (3 if n == 9 else 2)]
-    return np.array(cols, np.int64)
+@numba.njit(cache=True)
+def tmap_inv_col(tmap, col, val):
+    """The filter's index of truth state ``col`` (0 when the entry is unused, ``val == 0``)."""
+    if val == 0.0:
+        return 0
+    for a in range(tmap.shape[0]):
+        if tmap[a] == col:
+            return a
+    return 0
+
+
+@dataclass(frozen=True)
+class Measurements:
+    """The filter's measurement rows, each at most two (state, coefficient) entries: GNSS position
+    north, east (m; coefficients ``R_N + h``, ``(R_E + h) cos L``), down (9 states; ``−1`` on
+    δh), GNSS velocity (m/s), barometric altitude (m; ``z = h − h_baro = δh − b − v``, ``b`` the
+    baro bias state ``aiding.baro_bias`` when it has one).  ``group``: 0 GNSS, 1 baro."""
+
+    n: int
+    pos_sigma_m: tuple
+    vel_sigma_mps: float = 0.0
+    baro_sigma_m: float = 0.0
+    baro_bias: bool = False
+
+    @property
+    def vel(self) -> bool:
+        return self.vel_sigma_mps > 0
+
+    @property
+    def baro(self) -> bool:
+        return self.baro_sigma_m > 0
+
+    def columns(self) -> list[int]:
+        cols = [3, 4] + ([8] if self.n == 9 else [])
+        if self.vel:
+            cols += [0, 1, 2][: (3 if self.n == 9 else 2)]
+        if self.baro:
+            cols.append(8)
+        return cols
+
+    @property
+    def p(self) -> int:
+        return len(self.columns())
+
+    @property
+    def baro_row(self) -> int:
+        return self.p - 1 if self.baro else -1
+
+    def group(self) -> np.ndarray:
+        g = np.zeros(self.p, np.int64)
+        if self.baro:
+            g[-1] = 1
+        return g
+
+    def sigma(self) -> np.ndarray:
+        d = list(self.pos_sigma_m[: (3 if self.n == 9 else 2)])
+        if self.vel:
+            d += [self.vel_sigma_mps] * (3 if self.n == 9 else 2)
+        if self.baro:
+            d.append(self.baro_sigma_m)
+        return np.array(d, float)
+
+    def matrices(self, metres: np.ndarray, bias_index: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(hcol (p, 2), hval (S+1, p, 2))`` for boundaries with ``metres`` (:func:`_metres`)."""
+        cols = self.columns()
+        p = len(cols)
+        hcol = np.zeros((p, 2), np.int64)
+        hcol[:, 0] = cols
+        hval = np.zeros((len(metres), p, 2))
+        hval[:, :, 0] = 1.0
+        hval[:, 0, 0], hval[:, 1, 0] = metres[:, 0], metres[:, 1]
+        if self.n == 9:
+            hval[:, 2, 0] = -1.0
+        if self.baro and self.baro_bias:
+            hcol[-1, 1] = bias_index
+            hval[:, -1, 1] = -1.0
+        return hcol, hval
+
+
+def with_baro_bias(aug: Augmented, sigma_m: float, tau_s: float) -> Augmented:
+    """``aug`` with one more state, the baro altimeter's bias ``aiding.baro_bias`` (first-order
+    Gauss-Markov: ``σ``, ``τ``), which drives no navigation state (it enters the measurement)."""
+    S, m, _ = aug.F.shape
+    F = np.zeros((S, m + 1, m + 1))
+    F[:, :m, :m] = aug.F
+    F[:, m, m] = -1.0 / tau_s
+    Qc = np.zeros((S, m + 1, m + 1))
+    Qc[:, :m, :m] = aug.Qc
+    Qc[:, m, m] = 2.0 * sigma_m ** 2 / tau_s
+    P0 = np.zeros((m + 1, m + 1))
+    P0[:m, :m] = aug.P0
+    P0[m, m] = sigma_m ** 2
+    return Augmented(F, Qc, P0, aug.labels + (BARO_BIAS,))
+
+
+BARO_BIAS = "aiding.baro_bias"
+
+
+@dataclass(frozen=True)
+class Baro:
+    """Barometric altitude in the filter: noise ``sigma_m`` per sample, bias Gauss-Markov
+    ``bias_sigma_m`` / ``bias_tau_s`` (σ 0: no bias state); ``measured, counts (S+1,)`` its
+    schedule (epochs averaged into each boundary's update)."""
+
+    sigma_m: float
+    bias_sigma_m: float
+    bias_tau_s: float
+    measured: np.ndarray
+    counts: np.ndarray
 
 
 def run(sm: StepModel, truth: ErrorSources, filt: ErrorSources, measured: np.ndarray, counts: np.ndarray,
-        pos_sigma_m, vel_sigma_mps: float, budget: bool = True, P0: np.ndarray | None = None) -> LinCovResult:
+        pos_sigma_m, vel_sigma_mps: float, budget: bool = True, P0: np.ndarray | None = None,
+        baro: Baro | None = None) -> LinCovResult:
     """LinCov along ``sm``: ``measured (S+1,)`` boundaries with a GNSS update (``counts`` epochs
-    averaged into each).  ``P0``: the initial augmented covariance of both (same models only;
-    default: the sources' own).  One compiled pass over the steps (structured discretization,
-    propagation, updates and, with ``budget``, every part of the budget with the same gains)."""
+    averaged into each); ``baro`` optional barometric-altitude updates on their own schedule.
+    ``P0``: the initial augmented covariance of both (same models only; default: the sources'
+    own).  One compiled pass over the steps (structured discretization, propagation, updates and,
+    with ``budget``, every part of the budget with the same gains)."""
     n, S = sm.config.states, sm.n_steps
     dt = np.diff(sm.t_s)
     at = augment(sm, truth)
-    st = cv.structured(at, dt, sm.config)
     same = filt is truth
-    af, sf = (at, st) if same else (augment(sm, filt), None)
-    if sf is None:
-        sf = cv.structured(af, dt, sm.config)
+    af = at if same else augment(sm, filt)
+    has_bias = baro is not None and baro.bias_sigma_m > 0
+    if has_bias:
+        at = with_baro_bias(at, baro.bias_sigma_m, baro.bias_tau_s)
+        af = at if same else with_baro_bias(af, baro.bias_sigma_m, baro.bias_tau_s)
+    st = cv.structured(at, dt, sm.config)
+    sf = st if same else cv.structured(af, dt, sm.config)
     mt, mf = len(at.labels), len(af.labels)
     tmap = np.array([at.labels.index(lab) if lab in at.labels else -1 for lab in af.labels], np.int64)
-    vel = vel_sigma_mps > 0
+    meas = Measurements(n, tuple(pos_sigma_m), vel_sigma_mps, baro.sigma_m if baro is not None else 0.0, has_bias)
     metres = _metres(sm)
-    hcol = measurement_rows(n, vel)
-    p = len(hcol)
-    hval = np.ones((S + 1, p))
-    hval[:, 0], hval[:, 1] = metres[:, 0], metres[:, 1]
-    if n == 9:
-        hval[:, 2] = -1.0
-    rd = np.diag(noise_matrix(pos_sigma_m, vel_sigma_mps, n, 1))
-    rdiag = rd[None, :] / np.maximum(np.asarray(counts, float), 1.0)[:, None]
+    hcol, hval = meas.matrices(metres, mt - 1)
+    p = meas.p
+    group = meas.group()
+    active = np.zeros((S + 1, p), np.bool_)
+    active[:, group == 0] = np.asarray(measured, bool)[:, None]
+    cnt = np.ones((S + 1, p))
+    cnt[:, group == 0] = np.maximum(np.asarray(counts, float), 1.0)[:, None]
+    if baro is not None:
+        active[:, -1] = np.asarray(baro.measured, bool)
+        cnt[:, -1] = np.maximum(np.asarray(baro.counts, float), 1.0)
+    rdiag = np.square(meas.sigma())[None, :] / cnt
     names = []
     C = 0
     Qn_p = np.zeros((0, S, n, n))
     q_p = np.zeros((0, S, mt - n))
     P0_p = np.zeros((0, mt, mt))
     has_q = np.zeros(0, np.bool_)
+    n_groups = 2 if meas.baro else 1
     if budget:
         comps = truth.components()
-        names = list(comps) + ["gnss.noise"]
-        C = len(comps)
+        names = list(comps) + (["baro.bias"] if has_bias else []) + ["gnss.noise"] + (["baro.noise"] if meas.baro else [])
+        C = len(comps) + has_bias
         Qn_p = np.zeros((C, S, n, n))
         q_p = np.zeros((C, S, mt - n))
         P0_p = np.zeros((C, mt, mt))
@@ -312,10 +471,14 @@ def run(sm: StepModel, truth: ErrorSources, filt: ErrorSources, measured: np.nda
                 has_q[i] = True
                 Qn_p[i] = Qcc[:, :n, :n]
                 q_p[i] = np.einsum("sii->si", Qcc)[:, n:]
+        if has_bias:
+            P0_p[C - 1, mt - 1, mt - 1] = at.P0[mt - 1, mt - 1]
+            q_p[C - 1, :, mt - 1 - n] = at.Qc[:, mt - 1, mt - 1]
+            has_q[C - 1] = True
     Pt0, Pf0 = (at.P0, af.P0) if P0 is None else (np.array(P0, float), np.array(P0, float))
     out_t, pri_t, out_f, gains, Sf, St, out_c, pri_c = _kernel(
         st.A, st.B, st.d, st.Qn, st.q, st.bound, sf.A, sf.B, sf.d, sf.Qn, sf.q, sf.bound, same, dt,
-        np.ascontiguousarray(Pt0), np.ascontiguousarray(Pf0), np.asarray(measured, np.bool_), hcol, hval, rdiag,
+        np.ascontiguousarray(Pt0), np.ascontiguousarray(Pf0), active, hcol, hval, rdiag, group, n_groups,
         tmap, n, Qn_p, q_p, has_q, P0_p, budget)
     sc = metres
     P_NE_t = out_t[:, 3:5, 3:5] * sc[:, None, 0:2] * sc[:, 0:2, None]
@@ -324,9 +487,11 @@ def run(sm: StepModel, truth: ErrorSources, filt: ErrorSources, measured: np.nda
     sv = np.sqrt(np.maximum(out_t[:, 8, 8], 0.0)) if n == 9 else np.full(S + 1, np.nan)
     parts = {name: out_c[i] for i, name in enumerate(names)} if budget else {}
     parts_p = {name: pri_c[i] for i, name in enumerate(names)} if budget else {}
-    ub = np.flatnonzero(measured)
+    upd = active.any(axis=1)
+    ub = np.flatnonzero(upd)
     R_all = np.zeros((len(ub), p, p))
-    R_all[:, np.arange(p), np.arange(p)] = rdiag[ub]
+    R_all[:, np.arange(p), np.arange(p)] = np.where(active[ub], rdiag[ub], 0.0)
     decay = np.exp(-sf.d * dt[:, None])
-    return LinCovResult(sm.t_s, out_t, pri_t, out_f, P_NE_t, P_NE_f, sv, measured, parts, at.labels, af.labels,
-                        P_NE_tp, parts_p, metres, gains, Sf, St, R_all, decay)
+    return LinCovResult(sm.t_s, out_t, pri_t, out_f, P_NE_t, P_NE_f, sv, upd, parts, at.labels, af.labels,
+                        P_NE_tp, parts_p, metres, gains, Sf, St, R_all, decay, active[ub], hval[ub], hcol,
+                        meas.baro_row, np.asarray(measured, bool))

@@ -93,7 +93,8 @@ class AidedRecord(Record):
         mc_max = [o["max_horizontal_m"] for o in self.outages if o.get("max_horizontal_m") is not None]
         mc = self.mc
         return {"aided": {
-            "config": self.config, "updates": int(r.measured.sum()),
+            "config": self.config, "updates": int(r.gnss_measured.sum()),
+            "baro_updates": int(r.active[:, r.baro_row].sum()) if r.baro_row >= 0 else 0,
             "filter_model_same_as_truth": self.config["filter_grade"] in ("", None),
             "sigma_horizontal_m": {"final": float(sh_t[-1]), "peak": float(sh_t.max()),
                                    "filter_final": float(sh_f[-1]), "filter_peak": float(sh_f.max())},
@@ -141,7 +142,7 @@ class AidedRecord(Record):
         r = self.result
         a = {"t_s": r.t_s - r.t_s[0], "sigma_h_true_m": r.sigma_h_true_m,
              "sigma_h_filter_m": r.sigma_h_filter_m, "sigma_v_true_m": r.sigma_v_true_m,
-             "r95_true_m": radial_quantile(r.P_NE_true_m2, 0.95), "measured": r.measured,
+             "r95_true_m": radial_quantile(r.P_NE_true_m2, 0.95), "measured": r.gnss_measured,
              "outage_start_s": np.array([w["start_s"] for w in self.windows], float),
              "outage_duration_s": np.array([w["duration_s"] for w in self.windows], float)}
         out = {"aided.npz": a}
@@ -223,13 +224,18 @@ def run(cfg, inputs, out=None, progress=None) -> AidedRecord:
     t_rel = sm.t_s - sm.t_s[0]
     windows = outage_windows(cfg, traj)
     measured, counts = schedule(t_rel, a.gnss_rate_hz, windows)
-    res = lc.run(sm, cfg.sources, filter_sources(cfg), measured, counts, a.gnss_pos_sigma_m, a.gnss_vel_sigma_mps)
+    baro = None
+    if a.baro_sigma_m > 0:  # the altimeter goes on through the GNSS outages
+        mb, cb = schedule(t_rel, a.baro_rate_hz, [])
+        baro = lc.Baro(a.baro_sigma_m, a.baro_bias_sigma_m, a.baro_bias_tau_s, mb, cb)
+    res = lc.run(sm, cfg.sources, filter_sources(cfg), measured, counts, a.gnss_pos_sigma_m, a.gnss_vel_sigma_mps,
+                 baro=baro)
     mc = cons = truth_imu = None
     if a.runs:
         imu = _imu(cfg, inputs)
         truth_imu = imu.truth
         mc = fm.run(imu, sm, res, cfg.sources, a.runs, cfg.ins.seed, cfg.ins.output_interval_s, cfg.ins.workers,
-                    a.where)
+                    a.where, baro)
         if not mc.alive.all() and cfg.ins.on_divergence == "error":
             r = int(np.flatnonzero(~mc.alive)[0])
             raise UserError(f"aided run {r} (seed {cfg.ins.seed}) diverged: non-finite or runaway navigation state; "
@@ -252,7 +258,9 @@ def run(cfg, inputs, out=None, progress=None) -> AidedRecord:
         o.pop("end_index")
     conf = {"gnss_pos_sigma_m": list(a.gnss_pos_sigma_m), "gnss_vel_sigma_mps": a.gnss_vel_sigma_mps,
             "gnss_rate_hz": a.gnss_rate_hz, "outage_s": a.outage_s, "period_s": a.period_s,
-            "filter_grade": a.filter_grade or None, "runs": a.runs}
+            "filter_grade": a.filter_grade or None, "runs": a.runs, "baro_sigma_m": a.baro_sigma_m,
+            "baro_rate_hz": a.baro_rate_hz if a.baro_sigma_m > 0 else None,
+            "baro_bias_sigma_m": a.baro_bias_sigma_m, "baro_bias_tau_s": a.baro_bias_tau_s if a.baro_bias_sigma_m > 0 else None}
     return AidedRecord(res, windows, outages, budget, conf, mc, cons, truth_imu)
 
 
@@ -278,7 +286,7 @@ def outage_metrics(res: lc.LinCovResult, traj, t_rel: np.ndarray, w: dict) -> di
     horizontal radius passes each RNP containment (None: not within the outage)."""
     s, e = w["start_s"], w["start_s"] + w["duration_s"]
     i0 = int(np.searchsorted(t_rel, s, side="right") - 1)
-    later = np.flatnonzero(res.measured[i0 + 1:])  # the first update after the start: GNSS is back
+    later = np.flatnonzero(res.gnss_measured[i0 + 1:])  # the first GNSS update after the start: it is back
     i1 = int(i0 + 1 + later[0]) if len(later) else len(t_rel) - 1
     # through the outage the errors before each boundary's update (none happen inside it)
     P_NE = res.P_NE_true_prior_m2[i0:i1 + 1].copy()
