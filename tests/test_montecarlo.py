@@ -278,3 +278,22 @@ def test_consistency_baro_aided():
     for mech, c in res.consistency.items():
         assert c.passed, (mech, c.to_metrics())
         assert c.ratio.shape == (10, 9)
+
+
+def test_linear_vs_nonlinear_check_measures_against_the_error_vector():
+    """At rest the vertical response to a horizontal accelerometer bias is nil to first order: its
+    per-state ratio is large (19 % measured) and shrinks in proportion when the bias is halved —
+    a second-order term, not a model error — while against the peak of the position error vector
+    (the run's check) every case of the stationary flight is far inside 2 %."""
+    from conftest import make_config
+    from pipeline.flight.stage import record_of
+    from pipeline.flight.truth import make_truth
+
+    cfg = make_config(imu={"grade": "tactical"}, rate_hz=50.0, duration_s=600.0, analysis={"states": 9})
+    truth = record_of(make_truth(cfg.scenario), cfg.scenario)
+    imu = im.synthesize(truth.traj, 50.0)
+    out = montecarlo.linear_vs_nonlinear(imu, "strapdown", cfg.ins)
+    assert all(v["worst_rel_of_peak"] < 0.02 for v in out.values()), out
+    full = _lin_vs_nonlin(imu, "strapdown", "accel_bias_1e-4g_x", "free", 9)
+    half = _lin_vs_nonlin(imu, "strapdown", "accel_bias_1e-4g_x", "free", 9, scale=0.5)
+    assert full[8] > 0.05 and abs(half[8] / full[8] - 0.5) < 0.05, (full[8], half[8])

@@ -313,20 +313,28 @@ def single_source_cases() -> dict:
 
 def single_source_replicas(imu: im.ImuIncrements, mechanization: str, config: InsConfig) -> dict:
     """The nonlinear half of :func:`linear_vs_nonlinear`: each :func:`single_source_cases`
-    source through the replica (``case -> errors (M+1, 9)`` at every IMU epoch).  Needs only
-    the truth, so it can run before (and beside) the covariance analysis."""
-    out = {}
-    for case, (_, _, kw, x0) in single_source_cases().items():
-        rep = replica.run(imu, mechanization, rz.deterministic(imu, x0=x0, **kw), vertical=config.vertical,
-                          baro_tau_s=config.baro_tau_s, baro_order=config.baro_order, out_every=1)
-        out[case] = rep.err[0]
-    return out
+    source through the replica, minus the same replica with no error at all (``case -> errors
+    (M+1, 9)`` at every IMU epoch): what the source does, without the replica's own numerical
+    error (its closure), which is the same in both runs to first order and would otherwise set a
+    floor under the comparison of a small response.  Needs only the truth, so it can run before
+    (and beside) the covariance analysis."""
+    def err(inputs):
+        return replica.run(imu, mechanization, inputs, vertical=config.vertical, baro_tau_s=config.baro_tau_s,
+                           baro_order=config.baro_order, out_every=1).err[0]
+
+    ref = err(rz.deterministic(imu))
+    return {case: err(rz.deterministic(imu, x0=x0, **kw)) - ref
+            for case, (_, _, kw, x0) in single_source_cases().items()}
 
 
 def linear_vs_nonlinear(imu: im.ImuIncrements, mechanization: str, config: InsConfig, sm=None,
                         nonlinear: dict | None = None) -> dict:
     """Each :func:`single_source_cases` source through the nonlinear replica and the linear
-    model of the same system: per state, max |nonlinear − linear| / peak |linear|.
+    model of the same system: per state, max |nonlinear − linear| / peak |linear| of that state
+    (``rel_of_peak``) and / the peak of the linear error *vector* it belongs to
+    (``rel_of_group_peak``: velocity |δv| m/s, position |(north, east, down)| m, tilt |ψ| rad) —
+    the check's measure: a state whose linear response is nearly nil (the height under a 1 arcmin
+    tilt at rest, second order in the tilt) is not matched within 2 % of its own nil.
 
     ``sm``: the covariance analysis' step model of ``imu.truth``, reused when it is of this
     replica's model (then the check covers the very steps the covariance σ was propagated on);
@@ -347,12 +355,45 @@ def linear_vs_nonlinear(imu: im.ImuIncrements, mechanization: str, config: InsCo
         t, xl, idx = linear_mean(imu.truth, model, src, values, x0=x0, sm=sm)
         xn = nonlinear[case][idx, :n]
         peak = np.max(np.abs(xl), axis=0)
+        diff = np.max(np.abs(xn - xl), axis=0)
         with np.errstate(divide="ignore", invalid="ignore"):
-            rel = np.where(peak > 0, np.max(np.abs(xn - xl), axis=0) / peak, 0.0)
-        worst = int(np.argmax(rel))
-        out[case] = {"worst_state": STATES[worst], "worst_rel_of_peak": float(rel[worst]),
+            rel = np.where(peak > 0, diff / peak, 0.0)
+            gpk = _group_peaks(xl, imu.truth, idx, n)
+            metres = _position_metres(imu.truth, idx, n)
+            dpos = np.max(np.abs((xn - xl)[:, 3:5] * metres[:, :2]), axis=0)
+            gdiff = diff.copy()
+            gdiff[3:5] = dpos
+            grel = np.where(gpk > 0, gdiff / gpk, 0.0)
+        worst = int(np.argmax(grel))
+        out[case] = {"worst_state": STATES[worst], "worst_rel_of_peak": float(grel[worst]),
+                     "rel_of_group_peak": dict(zip(STATES[:n], map(float, grel))),
                      "rel_of_peak": dict(zip(STATES[:n], map(float, rel)))}
     return out
+
+
+def _position_metres(truth, idx, n) -> np.ndarray:
+    """Metres per unit of δL, δλ (and δh) at the truth samples ``idx``."""
+    from pipeline import earth
+
+    lat, h = truth.lat_rad[idx], truth.alt_m[idx]
+    R_N, R_E = earth.radii(lat)
+    return np.column_stack([R_N + h, (R_E + h) * np.cos(lat), np.ones_like(lat)])
+
+
+def _group_peaks(xl: np.ndarray, truth, idx, n: int) -> np.ndarray:
+    """Per state the peak over time of the norm of its group of the linear error ``xl (S+1, n)``:
+    velocity, position (metres), tilt."""
+    m = _position_metres(truth, idx, n)
+    pos = xl[:, 3:5] * m[:, :2]
+    if n == 9:
+        pos = np.column_stack([pos, xl[:, 8]])
+    peaks = np.empty(n)
+    peaks[0:3] = np.max(np.linalg.norm(xl[:, 0:3], axis=1))
+    peaks[3:5] = np.max(np.linalg.norm(pos, axis=1))
+    peaks[5:8] = np.max(np.linalg.norm(xl[:, 5:8], axis=1))
+    if n == 9:
+        peaks[8] = peaks[3]
+    return peaks
 
 
 __all__ = ["closure", "monte_carlo", "consistency", "linear_mean", "linear_vs_nonlinear", "Closure",

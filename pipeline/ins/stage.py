@@ -25,7 +25,7 @@ from pipeline.record import Record
 from pipeline.states import ERROR_KEYS, STATE_NAMES
 
 CLOSURE_BOUND_M_PER_H = 1.0  # an ideal-IMU replica drifts < 1 m per hour
-LINEAR_BOUND = 0.02  # nonlinear and linear agree within 2 % of the peak error
+LINEAR_BOUND = 0.02  # nonlinear and linear agree within 2 % of the peak of the error vector (velocity, position, tilt)
 SAMPLE_RUNS = 5  # runs kept whole in montecarlo.npz (for plots)
 
 
@@ -76,9 +76,9 @@ class MonteCarloRecord(Record):
                  "value": float(np.abs(cons.mean_z).max()), "bound": cons.z_max, "pass": bool(cons.mean_ok.all())},
             ]
             worst = max(self.linear_vs_nonlinear[mech].values(), key=lambda d: d["worst_rel_of_peak"])
-            out.append({"name": f"linear vs nonlinear {mech}: worst state of the single-source cases "
-                                f"({worst['worst_state']}), |difference| / peak", "unit": "-",
-                        "value": worst["worst_rel_of_peak"], "bound": LINEAR_BOUND,
+            out.append({"name": f"linear vs nonlinear {mech}: worst state of the single-source cases, "
+                                "|difference| / peak of its error vector", "unit": "-",
+                        "value": worst["worst_rel_of_peak"], "bound": LINEAR_BOUND, "state": worst["worst_state"],
                         "pass": worst["worst_rel_of_peak"] <= LINEAR_BOUND})
         return out
 
