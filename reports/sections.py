@@ -338,6 +338,8 @@ def aided_section(run, led: Ledger, figs: list) -> dict:
         {"label": "GNSS updates", "unit": "", "value": led.add(a["updates"], "metrics.json: aided.updates")},
         {"label": "barometric altitude updates (through the outages)", "unit": "",
          "value": led.add(a["baro_updates"], "metrics.json: aided.baro_updates")} if a.get("baro_updates") else None,
+        {"label": "magnetic heading updates (through the outages)", "unit": "",
+         "value": led.add(a["heading_updates"], "metrics.json: aided.heading_updates")} if a.get("heading_updates") else None,
         {"label": "RMS over the outages of their max σ_h", "unit": "m",
          "value": led.add(a["outage_max_sigma_horizontal_rms_m"], "metrics.json: aided.outage_max_sigma_horizontal_rms_m")}
         if a.get("outage_max_sigma_horizontal_rms_m") is not None else None,

@@ -251,3 +251,59 @@ def test_bad_baro_aiding_one_line():
                                    ({"baro_sigma_m": -1.0}, {"states": 9}, "baro_sigma_m")):
         with pytest.raises(UserError, match=what):
             make_config(aiding={"gnss_pos_sigma_m": 2.0, **aiding}, analysis=analysis)
+
+
+def test_heading_row_is_the_derivative_of_the_computed_yaw():
+    """The heading row's coefficients (closed form) against a central difference of the computed
+    yaw ``atan2`` of ``exp(−[ψ×]) C_b_n`` at random attitudes up to ±80° pitch (1e-6 rad steps:
+    agreement to 1e-6 of the coefficients' size)."""
+    from pipeline.ins.jitmath import rotvec_to_dcm
+
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        roll, pitch, yaw = rng.uniform(-np.pi, np.pi), rng.uniform(-1.4, 1.4), rng.uniform(-np.pi, np.pi)
+        cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
+        C = np.array([[cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy],
+                      [cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy],
+                      [-sp, sr * cp, cr * cp]])
+        coef = lc.heading_coefficients(C[None])[0]
+        num = np.empty(3)
+        for i in range(3):
+            vals = []
+            for sgn in (1, -1):
+                psi = np.zeros(3)
+                psi[i] = sgn * 1e-6
+                E = np.empty((3, 3))
+                rotvec_to_dcm(-psi[0], -psi[1], -psi[2], E)
+                Cc = E @ C
+                vals.append(np.arctan2(Cc[1, 0], Cc[0, 0]))
+            num[i] = np.angle(np.exp(1j * (vals[0] - vals[1]))) / 2e-6
+        assert np.allclose(coef, num, atol=1e-6 * max(1.0, np.abs(coef).max())), (coef, num)
+
+
+def test_heading_in_the_filter_reaches_its_riccati_steady_state_at_rest():
+    """GNSS position and a magnetic heading (0.5°) every step at rest: the DARE solution with the
+    heading row is a fixed point of the LinCov recursion (1e-9), and the heading tilt's steady σ
+    is below GNSS alone's (at rest GNSS sees heading only through the Earth rate)."""
+    from pipeline.model.covariance import augment, discretize
+
+    cfg, truth, cov = _setup(400.0, analysis={"states": 9}, rate_hz=1.0)
+    sm = cov.step_model
+    meas, counts = schedule(sm.t_s - sm.t_s[0], 1.0, [])
+    C = truth.traj.C_b_n[sm.index]
+    head = lc.Heading(np.radians(0.5), meas, counts, C)
+    aug = augment(sm, cfg.sources)
+    m = len(aug.labels)
+    k = sm.n_steps - 1
+    Phi, Qd = discretize(aug.F[k:k + 1], aug.Qc[k:k + 1], np.diff(sm.t_s)[k:k + 1], sm.config)
+    H = np.vstack([lc.measurement_matrix(sm, k + 1, m, False), np.zeros(m)])
+    H[-1, [5, 6, 7]] = lc.heading_coefficients(C[k + 1:k + 2])[0]
+    R = np.diag([4.0, 4.0, 4.0, np.radians(0.5) ** 2])
+    P = sl.solve_discrete_are(Phi[0].T, H.T, Qd[0], R)
+    fixed = lc.run(sm, cfg.sources, cfg.sources, meas, counts, (2.0, 2.0, 2.0), 0.0, budget=False, P0=P,
+                   heading=head)
+    d = np.sqrt(np.outer(np.diag(P[:9, :9]), np.diag(P[:9, :9])))
+    worst = max(float((np.abs(fixed.P_true_prior[i] - P[:9, :9]) / d).max()) for i in range(1, len(meas), 50))
+    assert worst < 1e-9, worst
+    P_g = sl.solve_discrete_are(Phi[0].T, H[:3].T, Qd[0], R[:3, :3])
+    assert P[7, 7] < 0.5 * P_g[7, 7], (P[7, 7], P_g[7, 7])

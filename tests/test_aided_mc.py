@@ -186,3 +186,17 @@ def test_baro_in_the_filter_monte_carlo_agrees_with_lincov_and_holds_the_vertica
     plain = _aided(_canned_config(name, {**AIDING, "runs": 0}), load_canned(name)).metrics()["aided"]
     for a, b in zip(m["outages"], plain["outages"]):
         assert a["sigma_vertical_end_m"] < b["sigma_vertical_end_m"]
+
+
+def test_all_aids_together_monte_carlo_agrees_with_lincov_on_the_f16():
+    """GNSS position and velocity, a biased baro and a magnetic heading (0.5°, 5 Hz; its row
+    linearized in LinCov, the exact yaw difference in the runs) through the outages of the f16's
+    rolls and pull-ups: NEES/NIS (each update's own rows) and chi-square inside their bounds; the
+    heading's own noise part appears in the budget."""
+    name = "f16_short"
+    extra = {"baro_sigma_m": 1.0, "baro_bias_sigma_m": 20.0, "heading_sigma_deg": 0.5, "heading_rate_hz": 5.0}
+    rec = _aided(_canned_config(name, {**AIDING, **extra}), load_canned(name))
+    m = rec.metrics()["aided"]
+    assert m["heading_updates"] > 0 and m["consistency"]["passed"], m["consistency"]
+    assert {"heading.noise", "baro.noise", "baro.bias", "gnss.noise"} <= set(m["budget_worst_outage_end"]["parts"])
+    assert abs(m["budget_worst_outage_end"]["sum_residual"]) < 1e-9

@@ -15,6 +15,8 @@
     baro_rate_hz = 1.0                   # ... its rate (GNSS outages do not stop it)
     baro_bias_sigma_m = 0.0              # ... its bias, first-order Gauss-Markov: σ (0: none) ...
     baro_bias_tau_s = 3600.0             # ... and correlation time
+    heading_sigma_deg = 0.0              # magnetic heading measured by the filter: noise 1σ (0: none)
+    heading_rate_hz = 1.0                # ... its rate (GNSS outages do not stop it)
 
     [[aiding.outage]]                    # explicit windows, by time or by segment
     start_s = 300.0                      # or: segment = "pullup" (starts when that segment starts)
@@ -44,6 +46,8 @@ AIDING_FIELDS = {
     "baro_rate_hz": Field(float, 1.0, 0.0, 100.0, min_exclusive=True, doc="barometric altitude rate, Hz"),
     "baro_bias_sigma_m": Field(float, 0.0, 0.0, 1e4, doc="baro bias (Gauss-Markov) 1σ, m (0 = no bias state)"),
     "baro_bias_tau_s": Field(float, 3600.0, 0.0, 1e7, min_exclusive=True, doc="baro bias correlation time, s"),
+    "heading_sigma_deg": Field(float, 0.0, 0.0, 90.0, doc="magnetic heading in the filter: noise 1σ, deg (0 = none)"),
+    "heading_rate_hz": Field(float, 1.0, 0.0, 100.0, min_exclusive=True, doc="magnetic heading rate, Hz"),
     "runs": Field(int, Derived("[ins] runs"), 0, 100000,
                   doc="Monte Carlo runs of the aided replicas (0 = LinCov only; otherwise at least 2)"),
 }
@@ -76,6 +80,8 @@ class AidingConfig:
     baro_rate_hz: float = 1.0
     baro_bias_sigma_m: float = 0.0
     baro_bias_tau_s: float = 3600.0
+    heading_sigma_deg: float = 0.0
+    heading_rate_hz: float = 1.0
     where: str = "aiding"
 
 
@@ -132,4 +138,5 @@ def parse_aiding_section(table: dict, where: str, segment_names: tuple[str, ...]
                             f"{where}.filter_grade")
     return AidingConfig(tuple(float(x) for x in pos), d["gnss_vel_sigma_mps"], d["gnss_rate_hz"], tuple(outages),
                         d["outage_s"], d["period_s"], d["first_outage_s"], d["filter_grade"], d["runs"], d["baro_sigma_m"],
-                        d["baro_rate_hz"], d["baro_bias_sigma_m"], d["baro_bias_tau_s"], where)
+                        d["baro_rate_hz"], d["baro_bias_sigma_m"], d["baro_bias_tau_s"], d["heading_sigma_deg"],
+                        d["heading_rate_hz"], where)

@@ -90,6 +90,17 @@ def _error_row(mech, s, refk, lat, lon, h, v, out, C):
 
 
 @njit(**JIT)
+def _yaw_error(row, Ct, C):
+    """Computed minus true yaw (rad, wrapped to ±π) for the tilt ``row[5:8]`` at true attitude
+    ``Ct``: the computed attitude is ``exp(−[ψ×]) C_b_n`` (``C``: a 3x3 work array)."""
+    rotvec_to_dcm(-row[5], -row[6], -row[7], C)
+    c00 = C[0, 0] * Ct[0, 0] + C[0, 1] * Ct[1, 0] + C[0, 2] * Ct[2, 0]
+    c10 = C[1, 0] * Ct[0, 0] + C[1, 1] * Ct[1, 0] + C[1, 2] * Ct[2, 0]
+    d = math.atan2(c10, c00) - math.atan2(Ct[1, 0], Ct[0, 0])
+    return (d + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit(**JIT)
 def _feedback(mech, s, xh, n):
     """Correct the navigation state ``s`` by the estimate ``xh[:n]`` (velocity, position, tilt)."""
     s[ns.VN] -= xh[0]
@@ -122,14 +133,16 @@ def _feedback(mech, s, xh, n):
 
 
 @njit(**JIT)
-def filter_run(mech, kb, upd, K, hcol, hval, rows_on, offs, baro_row, decay, kind, axis, n,
+def filter_run(mech, kb, upd, K, hcol, hval, rows_on, offs, baro_row, heading_row, Cbn_t, decay, kind, axis, n,
                dt, Cie, incr0, incr1, ref, h_ref, vmode, k1, k2, k3, s, P0r, Q, rng, active,
                dg_phi, dg_q, gD, out_every, OUT, lat_t, lon_t, h_t, v_t, Z, PRI, POST):
     """One closed-loop run over the boundaries ``kb (C+1,)`` (IMU epochs); ``upd (C+1,)`` the
     update index at each boundary (−1: none); ``K (E, m_f, p)`` the gains, ``hcol (p, 2)``,
-    ``hval (E, p, 2)`` the rows (their navigation entry is used: a sensor bias of the aiding
+    ``hval (E, p, 3)`` the rows (their navigation entries are used: a sensor bias of the aiding
     itself is in ``offs``), ``rows_on (E, p)`` the rows measured, ``offs (E, p)`` this run's
-    measurement errors (noise, and minus the baro bias on ``baro_row``); ``decay (C, m_f − n)``
+    measurement errors (noise, and minus the baro bias on ``baro_row``); on ``heading_row`` the
+    exact difference of the computed and true yaw (``Cbn_t (M+1,3,3)`` the true attitude,
+    computed ``exp(−[ψ×]) C_b_n``) instead of the row's linearization; ``decay (C, m_f − n)``
     the filter model's transition of each sensor state per step; ``kind, axis`` their feedback
     (:func:`feedback_kinds`).  Fills ``Z (E, p)`` innovations, ``PRI, POST (E, 9)`` the errors
     before and after each update, ``OUT`` as the replica kernels do.  Returns −1 or the epoch
@@ -189,10 +202,15 @@ def filter_run(mech, kb, upd, K, hcol, hval, rows_on, offs, baro_row, decay, kin
         for i in range(9):
             PRI[j, i] = row[i]
         for i in range(p):
+            z[i] = 0.0
             if rows_on[j, i]:
-                z[i] = hval[j, i, 0] * row[hcol[i, 0]] + offs[j, i]
-            else:
-                z[i] = 0.0
+                if i == heading_row:
+                    z[i] = _yaw_error(row, Cbn_t[k], C) + offs[j, i]
+                    continue
+                for t in range(hcol.shape[1]):
+                    if hcol[i, t] < n and hval[j, i, t] != 0.0:
+                        z[i] += hval[j, i, t] * row[hcol[i, t]]
+                z[i] += offs[j, i]
         if baro_row >= 0 and rows_on[j, baro_row]:
             for i in range(ms):
                 if kind[i] == 6:  # the filter's baro-bias estimate corrects the baro altitude
@@ -305,6 +323,7 @@ def run(imu: ImuIncrements, sm, res, sources, runs: int, seed: int, output_inter
     tr = imu.truth
     lat_t, lon_t, h_t = (np.ascontiguousarray(a) for a in (tr.lat_rad, tr.lon_rad, tr.alt_m))
     v_t = np.ascontiguousarray(tr.v_eb_n)
+    Cbn_t = np.ascontiguousarray(tr.C_b_n)
     Z = np.full((runs, E, p), np.nan)
     PRI = np.full((runs, E, 9), np.nan)
     POST = np.full((runs, E, 9), np.nan)
@@ -314,8 +333,8 @@ def run(imu: ImuIncrements, sm, res, sources, runs: int, seed: int, output_inter
     k1, k2, k3 = pr.gains
 
     def one(r):
-        diverged[r] = filter_run(m_code, kb, upd, K, res.h_columns, hval, rows_on, offs[r], res.baro_row, decay, kind,
-                                 axis, n,
+        diverged[r] = filter_run(m_code, kb, upd, K, res.h_columns, hval, rows_on, offs[r], res.baro_row,
+                                 res.heading_row, Cbn_t, decay, kind, axis, n,
                                  pr.dt, pr.Cie, pr.incr[0], incr1, pr.ref, pr.h_ref, pr.vmode, k1, k2, k3, pr.S[r],
                                  pr.P[r], pr.Q, pr.rng(r), pr.active, pr.dg_phi, pr.dg_q, pr.gD, oe, pr.OUT[r],
                                  lat_t, lon_t, h_t, v_t, Z[r], PRI[r], POST[r])

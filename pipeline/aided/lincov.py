@@ -65,6 +65,7 @@ class LinCovResult:
     h_columns: np.ndarray = None  # (p, 2) the truth states they multiply
     baro_row: int = -1  # the baro row (−1: none)
     gnss_measured: np.ndarray = None  # (S+1,) boundaries with a GNSS update (``measured``: any update)
+    heading_row: int = -1  # the magnetic-heading row (−1: none)
 
     @property
     def sigma_h_true_m(self) -> np.ndarray:
@@ -143,13 +144,13 @@ def _discrete(A, B, d, Qn, q, dtk, b, Phi, Qd, Phis):
 
 @numba.njit(cache=True)
 def _hp(P, hcol, hval, ar):
-    """``H P`` of the active rows ``ar`` (each row: two (column, value) entries)."""
+    """``H P`` of the active rows ``ar`` (each row: ``W`` (column, value) entries, value 0 unused)."""
     q = ar.shape[0]
     m = P.shape[0]
     out = np.zeros((q, m))
     for i in range(q):
         r = ar[i]
-        for t in range(2):
+        for t in range(hcol.shape[1]):
             v = hval[r, t]
             if v != 0.0:
                 c = hcol[r, t]
@@ -166,7 +167,7 @@ def _hph(P, hcol, hval, ar):
     for i in range(q):
         for k in range(q):
             r = ar[k]
-            for t in range(2):
+            for t in range(hcol.shape[1]):
                 v = hval[r, t]
                 if v != 0.0:
                     out[i, k] += v * HP[i, hcol[r, t]]
@@ -217,7 +218,8 @@ def _kernel(At, Bt, dt_, Qnt, qt, bt, Af, Bf, df, Qnf, qf, bf, same, dts, P0t, P
     Qdf = np.empty((mf, mf))
     Phisf = np.empty((40, mf, mf))
     Qc = np.empty((mt, mt))
-    hval = np.empty((p, 2))
+    W = hcol.shape[1]
+    hval = np.empty((p, W))
     j = 0
     for k in range(S + 1):
         if k > 0:
@@ -258,14 +260,14 @@ def _kernel(At, Bt, dt_, Qnt, qt, bt, Af, Bf, df, Qnf, qf, bf, same, dts, P0t, P
                     ar[q] = i
                     q += 1
             for i in range(p):
-                hval[i, 0] = hval_k[k, i, 0]
-                hval[i, 1] = hval_k[k, i, 1]
+                for t in range(W):
+                    hval[i, t] = hval_k[k, i, t]
             R = np.zeros((q, q))
             for i in range(q):
                 R[i, i] = rdiag[k, ar[i]]
             hcol_f = hcol.copy()  # the filter's columns: the same states by label
             for i in range(p):
-                for t in range(2):
+                for t in range(W):
                     hcol_f[i, t] = tmap_inv_col(tmap, hcol[i, t], hval[i, t])
             Sf = _hph(Pf, hcol_f, hval, ar) + R
             St = _hph(Pt, hcol, hval, ar) + R
@@ -317,24 +319,30 @@ def tmap_inv_col(tmap, col, val):
 
 @dataclass(frozen=True)
 class Measurements:
-    """The filter's measurement rows, each at most two (state, coefficient) entries: GNSS position
-    north, east (m; coefficients ``R_N + h``, ``(R_E + h) cos L``), down (9 states; ``−1`` on
-    δh), GNSS velocity (m/s), barometric altitude (m; ``z = h − h_baro = δh − b − v``, ``b`` the
-    baro bias state ``aiding.baro_bias`` when it has one).  ``group``: 0 GNSS, 1 baro."""
+    """The filter's measurement rows, each at most three (state, coefficient) entries: GNSS
+    position north, east (m; coefficients ``R_N + h``, ``(R_E + h) cos L``), down (9 states;
+    ``−1`` on δh), GNSS velocity (m/s), barometric altitude (m; ``z = h − h_baro = δh − b − v``,
+    ``b`` the baro bias state ``aiding.baro_bias`` when it has one), magnetic heading (rad;
+    ``z = yaw − yaw_mag``, :func:`heading_coefficients`).  ``group``: 0 GNSS, then baro, then heading (those present)."""
 
     n: int
     pos_sigma_m: tuple
     vel_sigma_mps: float = 0.0
     baro_sigma_m: float = 0.0
     baro_bias: bool = False
+    heading_sigma_rad: float = 0.0
+
+    @property
+    def heading(self) -> bool:
+        return bool(self.heading_sigma_rad > 0)
 
     @property
     def vel(self) -> bool:
-        return self.vel_sigma_mps > 0
+        return bool(self.vel_sigma_mps > 0)
 
     @property
     def baro(self) -> bool:
-        return self.baro_sigma_m > 0
+        return bool(self.baro_sigma_m > 0)
 
     def columns(self) -> list[int]:
         cols = [3, 4] + ([8] if self.n == 9 else [])
@@ -342,6 +350,8 @@ class Measurements:
             cols += [0, 1, 2][: (3 if self.n == 9 else 2)]
         if self.baro:
             cols.append(8)
+        if self.heading:
+            cols.append(7)
         return cols
 
     @property
@@ -350,12 +360,18 @@ class Measurements:
 
     @property
     def baro_row(self) -> int:
-        return self.p - 1 if self.baro else -1
+        return self.p - 1 - self.heading if self.baro else -1
+
+    @property
+    def heading_row(self) -> int:
+        return self.p - 1 if self.heading else -1
 
     def group(self) -> np.ndarray:
         g = np.zeros(self.p, np.int64)
         if self.baro:
-            g[-1] = 1
+            g[self.baro_row] = 1
+        if self.heading:
+            g[self.heading_row] = 1 + self.baro
         return g
 
     def sigma(self) -> np.ndarray:
@@ -364,23 +380,39 @@ class Measurements:
             d += [self.vel_sigma_mps] * (3 if self.n == 9 else 2)
         if self.baro:
             d.append(self.baro_sigma_m)
+        if self.heading:
+            d.append(self.heading_sigma_rad)
         return np.array(d, float)
 
-    def matrices(self, metres: np.ndarray, bias_index: int) -> tuple[np.ndarray, np.ndarray]:
-        """``(hcol (p, 2), hval (S+1, p, 2))`` for boundaries with ``metres`` (:func:`_metres`)."""
+    def matrices(self, metres: np.ndarray, bias_index: int, C_b_n: np.ndarray | None = None):
+        """``(hcol (p, 3), hval (S+1, p, 3))`` for boundaries with ``metres`` (:func:`_metres`)
+        and the true attitude ``C_b_n (S+1, 3, 3)`` (heading rows)."""
         cols = self.columns()
         p = len(cols)
-        hcol = np.zeros((p, 2), np.int64)
+        hcol = np.zeros((p, 3), np.int64)
         hcol[:, 0] = cols
-        hval = np.zeros((len(metres), p, 2))
+        hval = np.zeros((len(metres), p, 3))
         hval[:, :, 0] = 1.0
         hval[:, 0, 0], hval[:, 1, 0] = metres[:, 0], metres[:, 1]
         if self.n == 9:
             hval[:, 2, 0] = -1.0
         if self.baro and self.baro_bias:
-            hcol[-1, 1] = bias_index
-            hval[:, -1, 1] = -1.0
+            hcol[self.baro_row, 1] = bias_index
+            hval[:, self.baro_row, 1] = -1.0
+        if self.heading:
+            r = self.heading_row
+            hcol[r] = (7, 5, 6)
+            hval[:, r] = heading_coefficients(C_b_n)[:, [2, 0, 1]]
         return hcol, hval
+
+
+def heading_coefficients(C_b_n: np.ndarray) -> np.ndarray:
+    """``(K, 3)``: the change of the computed yaw ``atan2(C₁₀, C₀₀)`` per tilt ``ψ_N, ψ_E, ψ_D``
+    at true attitudes ``C_b_n (K, 3, 3)``: with ``C_c = (I − [ψ×]) C`` (the replicas' tilt),
+    ``δyaw = −ψ_D + C₂₀ (C₀₀ ψ_N + C₁₀ ψ_E) / (C₀₀² + C₁₀²)``."""
+    c00, c10, c20 = C_b_n[:, 0, 0], C_b_n[:, 1, 0], C_b_n[:, 2, 0]
+    h2 = c00 ** 2 + c10 ** 2
+    return np.column_stack([c20 * c00 / h2, c20 * c10 / h2, -np.ones_like(c00)])
 
 
 def with_baro_bias(aug: Augmented, sigma_m: float, tau_s: float) -> Augmented:
@@ -403,6 +435,18 @@ BARO_BIAS = "aiding.baro_bias"
 
 
 @dataclass(frozen=True)
+class Heading:
+    """Magnetic heading in the filter: white noise ``sigma_rad`` per sample (after calibration
+    and declination), ``measured, counts (S+1,)`` its schedule, ``C_b_n (S+1, 3, 3)`` the true
+    attitude at the boundaries (the rows' coefficients)."""
+
+    sigma_rad: float
+    measured: np.ndarray
+    counts: np.ndarray
+    C_b_n: np.ndarray
+
+
+@dataclass(frozen=True)
 class Baro:
     """Barometric altitude in the filter: noise ``sigma_m`` per sample, bias Gauss-Markov
     ``bias_sigma_m`` / ``bias_tau_s`` (σ 0: no bias state); ``measured, counts (S+1,)`` its
@@ -417,7 +461,7 @@ class Baro:
 
 def run(sm: StepModel, truth: ErrorSources, filt: ErrorSources, measured: np.ndarray, counts: np.ndarray,
         pos_sigma_m, vel_sigma_mps: float, budget: bool = True, P0: np.ndarray | None = None,
-        baro: Baro | None = None) -> LinCovResult:
+        baro: Baro | None = None, heading: Heading | None = None) -> LinCovResult:
     """LinCov along ``sm``: ``measured (S+1,)`` boundaries with a GNSS update (``counts`` epochs
     averaged into each); ``baro`` optional barometric-altitude updates on their own schedule.
     ``P0``: the initial augmented covariance of both (same models only; default: the sources'
@@ -436,9 +480,10 @@ def run(sm: StepModel, truth: ErrorSources, filt: ErrorSources, measured: np.nda
     sf = st if same else cv.structured(af, dt, sm.config)
     mt, mf = len(at.labels), len(af.labels)
     tmap = np.array([at.labels.index(lab) if lab in at.labels else -1 for lab in af.labels], np.int64)
-    meas = Measurements(n, tuple(pos_sigma_m), vel_sigma_mps, baro.sigma_m if baro is not None else 0.0, has_bias)
+    meas = Measurements(n, tuple(pos_sigma_m), vel_sigma_mps, baro.sigma_m if baro is not None else 0.0, has_bias,
+                        heading.sigma_rad if heading is not None else 0.0)
     metres = _metres(sm)
-    hcol, hval = meas.matrices(metres, mt - 1)
+    hcol, hval = meas.matrices(metres, mt - 1, heading.C_b_n if heading is not None else None)
     p = meas.p
     group = meas.group()
     active = np.zeros((S + 1, p), np.bool_)
@@ -446,8 +491,11 @@ def run(sm: StepModel, truth: ErrorSources, filt: ErrorSources, measured: np.nda
     cnt = np.ones((S + 1, p))
     cnt[:, group == 0] = np.maximum(np.asarray(counts, float), 1.0)[:, None]
     if baro is not None:
-        active[:, -1] = np.asarray(baro.measured, bool)
-        cnt[:, -1] = np.maximum(np.asarray(baro.counts, float), 1.0)
+        active[:, meas.baro_row] = np.asarray(baro.measured, bool)
+        cnt[:, meas.baro_row] = np.maximum(np.asarray(baro.counts, float), 1.0)
+    if heading is not None:
+        active[:, meas.heading_row] = np.asarray(heading.measured, bool)
+        cnt[:, meas.heading_row] = np.maximum(np.asarray(heading.counts, float), 1.0)
     rdiag = np.square(meas.sigma())[None, :] / cnt
     names = []
     C = 0
@@ -455,10 +503,11 @@ def run(sm: StepModel, truth: ErrorSources, filt: ErrorSources, measured: np.nda
     q_p = np.zeros((0, S, mt - n))
     P0_p = np.zeros((0, mt, mt))
     has_q = np.zeros(0, np.bool_)
-    n_groups = 2 if meas.baro else 1
+    n_groups = 1 + meas.baro + meas.heading
     if budget:
         comps = truth.components()
-        names = list(comps) + (["baro.bias"] if has_bias else []) + ["gnss.noise"] + (["baro.noise"] if meas.baro else [])
+        names = (list(comps) + (["baro.bias"] if has_bias else []) + ["gnss.noise"] + ["baro.noise"] * meas.baro
+                 + ["heading.noise"] * meas.heading)
         C = len(comps) + has_bias
         Qn_p = np.zeros((C, S, n, n))
         q_p = np.zeros((C, S, mt - n))
@@ -494,4 +543,4 @@ def run(sm: StepModel, truth: ErrorSources, filt: ErrorSources, measured: np.nda
     decay = np.exp(-sf.d * dt[:, None])
     return LinCovResult(sm.t_s, out_t, pri_t, out_f, P_NE_t, P_NE_f, sv, upd, parts, at.labels, af.labels,
                         P_NE_tp, parts_p, metres, gains, Sf, St, R_all, decay, active[ub], hval[ub], hcol,
-                        meas.baro_row, np.asarray(measured, bool))
+                        meas.baro_row, np.asarray(measured, bool), meas.heading_row)

@@ -95,6 +95,7 @@ class AidedRecord(Record):
         return {"aided": {
             "config": self.config, "updates": int(r.gnss_measured.sum()),
             "baro_updates": int(r.active[:, r.baro_row].sum()) if r.baro_row >= 0 else 0,
+            "heading_updates": int(r.active[:, r.heading_row].sum()) if r.heading_row >= 0 else 0,
             "filter_model_same_as_truth": self.config["filter_grade"] in ("", None),
             "sigma_horizontal_m": {"final": float(sh_t[-1]), "peak": float(sh_t.max()),
                                    "filter_final": float(sh_f[-1]), "filter_peak": float(sh_f.max())},
@@ -228,8 +229,12 @@ def run(cfg, inputs, out=None, progress=None) -> AidedRecord:
     if a.baro_sigma_m > 0:  # the altimeter goes on through the GNSS outages
         mb, cb = schedule(t_rel, a.baro_rate_hz, [])
         baro = lc.Baro(a.baro_sigma_m, a.baro_bias_sigma_m, a.baro_bias_tau_s, mb, cb)
+    heading = None
+    if a.heading_sigma_deg > 0:
+        mh, ch = schedule(t_rel, a.heading_rate_hz, [])
+        heading = lc.Heading(np.radians(a.heading_sigma_deg), mh, ch, traj.C_b_n[sm.index])
     res = lc.run(sm, cfg.sources, filter_sources(cfg), measured, counts, a.gnss_pos_sigma_m, a.gnss_vel_sigma_mps,
-                 baro=baro)
+                 baro=baro, heading=heading)
     mc = cons = truth_imu = None
     if a.runs:
         imu = _imu(cfg, inputs)
@@ -260,7 +265,8 @@ def run(cfg, inputs, out=None, progress=None) -> AidedRecord:
             "gnss_rate_hz": a.gnss_rate_hz, "outage_s": a.outage_s, "period_s": a.period_s,
             "filter_grade": a.filter_grade or None, "runs": a.runs, "baro_sigma_m": a.baro_sigma_m,
             "baro_rate_hz": a.baro_rate_hz if a.baro_sigma_m > 0 else None,
-            "baro_bias_sigma_m": a.baro_bias_sigma_m, "baro_bias_tau_s": a.baro_bias_tau_s if a.baro_bias_sigma_m > 0 else None}
+            "baro_bias_sigma_m": a.baro_bias_sigma_m, "baro_bias_tau_s": a.baro_bias_tau_s if a.baro_bias_sigma_m > 0 else None,
+            "heading_sigma_deg": a.heading_sigma_deg, "heading_rate_hz": a.heading_rate_hz if a.heading_sigma_deg > 0 else None}
     return AidedRecord(res, windows, outages, budget, conf, mc, cons, truth_imu)
 
 
