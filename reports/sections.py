@@ -36,6 +36,17 @@ SEGMENT_COLUMNS = (
     ("climb rate", "mean_climb_rate_mps", "m/s"), ("Δheading", "heading_change_deg", "deg"),
     ("Δaltitude", "alt_change_m", "m"),
 )
+#: the per-segment flight-quality figures (metrics.json flight.segments[i].quality,
+#: pipeline.flight.quality): the settling part apart from the steady part
+QUALITY_COLUMNS = (
+    ("bank cmd", "quality.bank_cmd_deg", "deg"), ("bank overshoot", "quality.bank_overshoot_deg", "deg"),
+    ("settling", "quality.settle_s", "s"), ("steady", "quality.steady_s", "s"),
+    ("n settling min", "quality.settling_load_factor_min_g", "g"),
+    ("n settling max", "quality.settling_load_factor_max_g", "g"),
+    ("n steady min", "quality.steady_load_factor_min_g", "g"),
+    ("n steady max", "quality.steady_load_factor_max_g", "g"),
+    ("max sideslip", "quality.sideslip_max_deg", "deg"),
+)
 BUDGET_PRIORITY = ("sigma_h_m", "sigma_v_m", "sigma_vel_h_mps", "sigma_heading_mrad", "sigma_tilt_level_mrad",
                    "sigma_vel_d_mps")
 BUDGET_MAX_COLUMNS = 4  # + the variance share: what fits an A4 page
@@ -220,6 +231,13 @@ def flight_section(run, led: Ledger, figs: list) -> dict:
     for i, s in enumerate(segs):
         cells = [led.add(s[k], f"{src}.segments[{i}].{k}") if k in s else None for _, k, _ in columns]
         rows.append({"index": i + 1, "name": fmt(s.get("name")), "type": fmt(s.get("type")), "cells": cells})
+    quality_rows = []
+    if any(isinstance(s.get("quality"), dict) for s in segs):
+        for i, s in enumerate(segs):
+            vals = [get(s, k) for _, k, _ in QUALITY_COLUMNS]
+            quality_rows.append({"index": i + 1, "type": fmt(s.get("type")),
+                                 "cells": [led.add(v, f"{src}.segments[{i}].{k}") if is_number(v) else None
+                                           for v, (_, k, _) in zip(vals, QUALITY_COLUMNS)]})
     imp = mf.get("import") if isinstance(mf.get("import"), dict) else None
     import_rows, import_warnings = [], []
     if imp:
@@ -237,6 +255,7 @@ def flight_section(run, led: Ledger, figs: list) -> dict:
     return {"present": bool(summary or rows or figs), "summary": summary, "from_truth": [],
             "import_rows": import_rows, "import_warnings": import_warnings,
             "columns": columns, "segments": rows, "segment_source": "metrics.json",
+            "quality_columns": QUALITY_COLUMNS if quality_rows else (), "quality": quality_rows,
             "segment_filled": [], "figures": figs, "missing": _absent_for(run, "truth.npz")}
 
 

@@ -181,7 +181,7 @@ def fly(scn: Scenario, progress=None) -> Trajectory:
     t_last_progress = -1e9
     for seg in scn.segments:
         where = f"{scn.path}: segment[{seg.index}] ({seg.name})"
-        runner = SegmentRunner(seg, where)
+        runner = SegmentRunner(seg, where, gains["p_max"], gains["roll_accel_max"], gains["capture_g"])
         first = True
         while True:
             if step % ctrl_div == 0:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.earth import G0_MPS2
+from pipeline.flight.quality import flight_angles, segment_quality
 from pipeline.flight.trajectory import Trajectory
 from pipeline.flight.truth import fly_with_extras
 from pipeline.record import Record
@@ -52,23 +52,28 @@ def record_of(traj: Trajectory, scn=None, written: tuple[str, ...] = (), extras:
     """The truth record of a trajectory flown (or loaded) for scenario ``scn`` (its segment types
     and sample rate label the figures; without it, the trajectory's own)."""
     kinds = {s.name: s.type for s in scn.segments} if scn is not None else {}
+    params = {s.name: s.params for s in scn.segments} if scn is not None else {}
     rate = scn.sample_rate_hz if scn is not None else 1.0 / traj.dt_s
-    fm = flight_metrics(traj, kinds, rate)
+    fm = flight_metrics(traj, kinds, rate, params)
     if "import" in traj.meta:  # a recorded flight: how it was imported (warnings, quality)
         fm["import"] = traj.meta["import"]
     return TruthRecord(traj, fm, written, extras or {})
 
 
-def flight_metrics(traj: Trajectory, kinds: dict[str, str], sample_rate_hz: float) -> dict:
-    """Figures of the truth flight and of each of its segments (``kinds``: segment name → type).
+def flight_metrics(traj: Trajectory, kinds: dict[str, str], sample_rate_hz: float,
+                   params: dict[str, dict] | None = None) -> dict:
+    """Figures of the truth flight and of each of its segments (``kinds``: segment name → type;
+    ``params``: segment name → its scenario parameters, for the commanded values).
 
     Load factor ``n = −f_z / g0`` (body z specific force; 1 in level flight).  Per segment:
     ``t_start_s``/``t_end_s`` its first and last sample, and over those samples the max bank,
     load-factor range and mean climb rate; ``duration_s``, ``heading_change_deg`` (unwrapped yaw)
     and ``alt_change_m`` from its first sample to the next segment's first sample (segments tile
-    the flight)."""
-    n_z = -traj.f_ib_b[:, 2] / G0_MPS2
-    bank = np.degrees(np.abs(traj.euler_rad[:, 0]))
+    the flight); ``quality`` (:func:`pipeline.flight.quality.segment_quality`: bank overshoot,
+    sideslip, settling and steady parts)."""
+    params = params or {}
+    phi_deg, gamma_deg, beta_deg, n_z = flight_angles(traj)
+    bank = np.abs(phi_deg)
     yaw = np.degrees(np.unwrap(traj.euler_rad[:, 2]))
     segs = []
     starts = np.concatenate([[0], np.flatnonzero(np.diff(traj.segment)) + 1])
@@ -84,7 +89,9 @@ def flight_metrics(traj: Trajectory, kinds: dict[str, str], sample_rate_hz: floa
                      "mean_climb_rate_mps": float((traj.alt_m[m][-1] - traj.alt_m[m][0]) / dur),
                      "duration_s": float(traj.t_s[e] - traj.t_s[s]),
                      "heading_change_deg": float(yaw[e] - yaw[s]),
-                     "alt_change_m": float(traj.alt_m[e] - traj.alt_m[s])})
+                     "alt_change_m": float(traj.alt_m[e] - traj.alt_m[s]),
+                     "quality": segment_quality(traj.t_s[m], phi_deg[m], gamma_deg[m], n_z[m], beta_deg[m],
+                                                kinds.get(name, ""), params.get(name))})
     return {"duration_s": traj.duration_s, "samples": len(traj), "sample_rate_hz": sample_rate_hz,
             "max_load_factor_g": float(n_z.max()), "min_load_factor_g": float(n_z.min()),
             "max_bank_deg": float(bank.max()), "max_v_down_mps": float(np.abs(traj.v_eb_n[:, 2]).max()),
