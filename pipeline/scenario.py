@@ -118,12 +118,49 @@ SEGMENT_FIELDS: dict[str, dict[str, Field]] = {
     "speed": {
         "target_speed_kt": Field(float, REQUIRED, 30.0, 1200.0, doc="calibrated airspeed, kt"),
     },
+    "align": {
+        "duration_s": Field(float, REQUIRED, 60.0, 3600.0,
+                            doc="at rest on the ground, brakes set, while the INS aligns (levelling and "
+                                "gyrocompassing), s; only as the first segment"),
+    },
+    "taxi": {
+        "distance_m": Field(float, REQUIRED, 0.0, 20000.0, min_exclusive=True,
+                            doc="ground distance rolled, ending at rest (brakes), m"),
+        "speed_kt": Field(float, 12.0, 2.0, 40.0, doc="taxi ground speed, kt"),
+        "heading_deg": Field(float, math.nan, -360.0, 360.0, doc="heading steered to (default: current)"),
+    },
+    "takeoff": {
+        "rotate_speed_kt": Field(float, REQUIRED, 30.0, 250.0, doc="calibrated airspeed at rotation, kt"),
+        "pitch_deg": Field(float, 8.0, 2.0, 20.0, doc="rotation pitch attitude, deg"),
+        "climb_fpa_deg": Field(float, 6.0, 1.0, 20.0, doc="initial-climb flight-path angle, deg"),
+        "climb_speed_kt": Field(float, REQUIRED, 40.0, 300.0, doc="initial-climb calibrated airspeed, kt"),
+        "end_agl_m": Field(float, 150.0, 20.0, 3000.0, doc="ends at this height above the runway, m"),
+        "flaps": Field(float, 0.0, 0.0, 1.0, doc="flap setting for the takeoff (fcs/flap-cmd-norm; "
+                                                "retracted when the segment ends)"),
+    },
+    "approach": {
+        "glide_deg": Field(float, 3.0, 1.0, 6.0, doc="glide path below the horizon, deg"),
+        "speed_kt": Field(float, REQUIRED, 40.0, 250.0, doc="approach calibrated airspeed, kt"),
+        "heading_deg": Field(float, math.nan, -360.0, 360.0, doc="runway heading held (default: current)"),
+        "flare_agl_m": Field(float, 12.0, 3.0, 60.0, doc="ends at this height above the runway, m"),
+        "flaps": Field(float, 0.0, 0.0, 1.0, doc="flap setting (fcs/flap-cmd-norm)"),
+    },
+    "landing": {
+        "sink_rate_mps": Field(float, 0.5, 0.1, 3.0, doc="sink rate at touchdown after the flare (which "
+                                                         "starts at the approach's flare_agl_m), m/s"),
+        "heading_deg": Field(float, math.nan, -360.0, 360.0, doc="runway heading held (default: current)"),
+    },
     "hold": {
         "duration_s": Field(float, REQUIRED, 0.0, 10 * 86400.0, min_exclusive=True,
                             doc="stationary only: time at rest, s"),
     },
 }
 SEGMENT_FIELDS = {k: {**_COMMON_SEGMENT, **v} for k, v in SEGMENT_FIELDS.items()}
+
+#: segments flown on the ground (gate to gate); a flight whose first segment is one of
+#: :data:`GROUND_START` starts at rest on the runway at ``[initial]`` (``alt_m`` = runway height)
+GROUND_SEGMENTS = ("align", "taxi")
+GROUND_START = ("align", "taxi", "takeoff")
 MAX_SEGMENTS = 10000
 
 #: tables kept raw here and resolved by :mod:`pipeline.config`
@@ -253,8 +290,15 @@ def from_dict(data: dict, path: str, text: str = "") -> Scenario:
                             "at the poles; the stationary kind accepts up to 89.9)", where("initial.lat_deg"))
         if simulation["rate_hz"] < 20.0:
             raise UserError("expected rate_hz >= 20 for a JSBSim flight", where("simulation.rate_hz"))
-        if initial["speed_kt"] < 40.0:
-            raise UserError("expected an airborne speed (>= 40 kt) for an aircraft", where("initial.speed_kt"))
+        first = data.get("segment", [{}])
+        first = first[0].get("type") if isinstance(first, list) and first and isinstance(first[0], dict) else None
+        if first in GROUND_START:
+            if initial["speed_kt"] != 0.0:
+                raise UserError(f"expected speed_kt = 0 (at rest on the runway) for a flight starting with "
+                                f"a '{first}' segment; got {initial['speed_kt']:g}", where("initial.speed_kt"))
+        elif initial["speed_kt"] < 40.0:
+            raise UserError("expected an airborne speed (>= 40 kt) for an aircraft, or a first segment "
+                            f"{', '.join(GROUND_START)} (a start at rest on the runway)", where("initial.speed_kt"))
     elif abs(initial["lat_deg"]) > 89.9:
         raise UserError("expected |lat_deg| <= 89.9 (the NED frame is undefined at the pole)",
                         where("initial.lat_deg"))
@@ -279,11 +323,38 @@ def from_dict(data: dict, path: str, text: str = "") -> Scenario:
         params.pop("type")
         name = params.pop("name") or f"{i}:{kind}"
         segments.append(Segment(i, kind, name, params))
+    if not stationary:
+        _check_ground_sequence(segments, path)
 
     sections = _later_sections(data, path)
     name = top["name"] or Path(path).stem
     return Scenario(path, name, top["description"], top["aircraft"], initial, simulation,
                     environment, tuple(segments), sections, text, copy.deepcopy(data))
+
+
+def _check_ground_sequence(segments: list[Segment], path: str) -> None:
+    """Segments in an order an aircraft can fly: ``align`` only first; ground segments and
+    ``takeoff`` on the ground, everything else (``approach``, ``landing``, maneuvers) in the air;
+    ``takeoff`` leaves the ground, ``landing`` returns to it."""
+    on_ground = segments[0].type in GROUND_START
+    last = "the start"
+    for seg in segments:
+        loc = f"{path}: segment[{seg.index}].type"
+        if seg.type == "align" and seg.index != 0:
+            raise UserError("an 'align' segment must be the first segment (the INS aligns at rest before the "
+                            f"flight); got it as segment {seg.index}", loc)
+        needs_ground = seg.type in GROUND_SEGMENTS or seg.type == "takeoff"
+        if needs_ground and not on_ground:
+            raise UserError(f"a '{seg.type}' segment needs the aircraft on the ground; it is airborne after "
+                            f"{last} (land first with a 'landing' segment)", loc)
+        if not needs_ground and on_ground:
+            raise UserError(f"a '{seg.type}' segment needs the aircraft in the air; it is on the ground after "
+                            f"{last} (take off first with a 'takeoff' segment)", loc)
+        if seg.type == "takeoff":
+            on_ground = False
+        elif seg.type == "landing":
+            on_ground = True
+        last = f"segment[{seg.index}] ({seg.type})"
 
 
 def _later_sections(data: dict, path: str) -> dict:
@@ -388,11 +459,21 @@ def flight_reference(table) -> list[str]:
         "Every segment takes `type`, an optional `name`, and `max_duration_s` (the end condition must",
         "be reached within it, else the flight stops with an error). Each starts from the state the",
         "previous one left: altitude and heading are held unless the segment changes them.", "",
+        "Gate to gate: a flight whose first segment is `align`, `taxi` or `takeoff` starts at rest on",
+        "the runway (`[initial]` `alt_m` = runway height, `speed_kt` = 0, `heading_deg` = runway",
+        "heading), on JSBSim's ground reactions. `align` may only be first; `align`, `taxi` and",
+        "`takeoff` need the aircraft on the ground, every other segment needs it in the air; `takeoff`",
+        "leaves the ground and `landing` (flare, touchdown, rollout to rest) returns to it. When the",
+        "flight begins with `align`, the INS's initial tilt and heading errors follow from its own",
+        "sensor errors over the alignment (`docs/alignment.md`).", "",
     ]
     ends = {"level": "duration", "climb": "altitude reached", "descent": "altitude reached",
             "turn": "heading change reached", "s_turn": "all reversals flown",
             "pullup": "pitch reached", "pushover": "pitch reached", "roll": "roll angle accumulated",
-            "speed": "speed within 1 m/s", "hold": "duration (stationary kind only)"}
+            "speed": "speed within 1 m/s", "hold": "duration (stationary kind only)",
+            "align": "duration, at rest (first segment only)", "taxi": "distance rolled, at rest",
+            "takeoff": "height above the runway reached", "approach": "flare height reached",
+            "landing": "touchdown and rollout, at rest"}
     for kind, fields in SEGMENT_FIELDS.items():
         own = {k: v for k, v in fields.items() if k not in _COMMON_SEGMENT}
         parts += [f"### `type = \"{kind}\"` — ends on {ends[kind]}", "", table(own), ""]

@@ -42,6 +42,11 @@ from pipeline.earth import G0_MPS2, KT_MPS
 from pipeline.flight.maneuvers import FlightState
 
 
+#: heading hold: the bank commanded per heading error is v/(g τ), so the heading error decays with
+#: this time constant at any speed (a fixed gain is sluggish fast and oscillates slow)
+TAU_HEADING_S = 4.0
+
+
 def load_gains() -> dict:
     with resources.files("pipeline.flight").joinpath("aircraft.toml").open("rb") as fh:
         return tomllib.load(fh)
@@ -95,6 +100,21 @@ class Controller:
         self.lat_mode = None
         self.rolled = 0.0
 
+    def track(self, ail: float, ele: float, rud: float, thr: float) -> None:
+        """Bumpless transfer: set the integrators so that the loops continue from these commands
+        (set directly until now, e.g. on the ground), and restart the references from the
+        aircraft's state at the next update."""
+        g = dict(zip(_GAIN_KEYS, self.g))
+        ki_p, a_sign, ki_n, e_sign = g["ki_p"], g["aileron_sign"], g["ki_n"], g["elevator_sign"]
+        ki_v, ki_ny, r_sign = g["ki_v"], g["ki_ny"], g["rudder_sign"]
+        ail0, ele0, rud0, thr0 = self.trim
+        self.i_p = a_sign * (ail - ail0) / ki_p if ki_p else 0.0
+        self.i_n = e_sign * (ele - ele0) / ki_n if ki_n else 0.0
+        self.i_v = (thr - thr0) / ki_v if ki_v else 0.0
+        self.i_ny = r_sign * (rud - rud0) / ki_ny if ki_ny else 0.0
+        self.phi_ref = self.p_ref = self.n_ref = None
+        self.lat_mode = None
+
     def update(self, s: FlightState, lat: tuple, vert: tuple, speed_mps: float | None):
         (k_phi, p_max, a_max, kff_p, kp_p, ki_p, a_sign, tau_h, capture_g, gamma_max, tau_gamma, n_path_min, n_path_max,
          n_min, n_max, n_rate, kp_n, ki_n, kq, e_sign, kp_v, ki_v, k_ny, ki_ny, r_sign) = self.g
@@ -111,9 +131,10 @@ class Controller:
             self.rolled += s.p * dt
             target, p_lim, x = value[0], abs(value[1]), self.rolled
         else:
-            if mode == "heading":
+            if mode == "heading":  # bank for a heading-error time constant TAU_HEADING_S
                 err = (value - s.psi + math.pi) % (2.0 * math.pi) - math.pi
-                target = _clip(2.0 * err, -0.45, 0.45)
+                vg = s.vg if s.vg > 30.0 else 30.0
+                target = _clip(vg / (G0_MPS2 * TAU_HEADING_S) * err, -0.45, 0.45)
             else:
                 target = value
             p_lim, x = p_max, s.phi

@@ -30,7 +30,8 @@ from pipeline.earth import FT_M, G0_MPS2, KT_MPS  # noqa: E402
 from pipeline.flight.controller import Controller, load_gains  # noqa: E402
 from pipeline.flight.maneuvers import FlightState, SegmentRunner  # noqa: E402
 from pipeline.flight.trajectory import MAX_SAMPLES, Trajectory  # noqa: E402
-from pipeline.scenario import Scenario  # noqa: E402
+from pipeline.flight.ground import GroundRunner  # noqa: E402
+from pipeline.scenario import GROUND_START, Scenario  # noqa: E402
 from pipeline.usererror import UserError  # noqa: E402
 
 LBF_N = 4.4482216152605
@@ -48,7 +49,9 @@ LOG_PROPS = (
     ("inertia/mass-slugs", SLUG_KG),
 )
 CONTROL_RATE_HZ = 50.0
-CONTROL_PROPS = ("velocities/p-rad_sec", "velocities/q-rad_sec", "velocities/r-rad_sec", "velocities/vc-kts", "position/h-agl-ft", "flight-path/gamma-rad", "velocities/vg-fps")
+CONTROL_PROPS = ("velocities/p-rad_sec", "velocities/q-rad_sec", "velocities/r-rad_sec", "velocities/vc-kts",
+                 "position/h-agl-ft", "flight-path/gamma-rad", "velocities/vg-fps", "gear/wow")
+GROUND_SEGMENT_TYPES = ("align", "taxi", "takeoff", "approach", "landing")
 COMMANDS = ("fcs/aileron-cmd-norm", "fcs/elevator-cmd-norm", "fcs/rudder-cmd-norm")
 
 # MIL-F-8785C: (probability-of-exceedance index, wind speed at 20 ft in kt)
@@ -100,10 +103,15 @@ def _make_fdm(scn: Scenario, gains: dict):
     fdm.set_dt(1.0 / scn.rate_hz)
     props = _Props(fdm)
     ic = scn.initial
+    ground = starts_on_ground(scn)
     props.set("ic/lat-geod-deg", ic["lat_deg"])
     props.set("ic/long-gc-deg", ic["lon_deg"])
-    # ic/h-sl-ft is sea-level height; the record's alt_m is above the ellipsoid (1-4 cm apart).
-    props.set("ic/h-sl-ft", ic["alt_m"] / FT_M)
+    if ground:  # at rest on the runway: the terrain at alt_m, the gear settled by JSBSim's ground trim
+        props.set("ic/terrain-elevation-ft", ic["alt_m"] / FT_M)
+        props.set("ic/h-agl-ft", gains["gear_agl_ft"])
+    else:
+        # ic/h-sl-ft is sea-level height; the record's alt_m is above the ellipsoid (1-4 cm apart).
+        props.set("ic/h-sl-ft", ic["alt_m"] / FT_M)
     props.set("ic/vc-kts", ic["speed_kt"])
     props.set("ic/psi-true-deg", ic["heading_deg"])
     props.set("ic/gamma-deg", 0.0)
@@ -122,20 +130,31 @@ def _make_fdm(scn: Scenario, gains: dict):
     props.set("propulsion/set-running", -1)
     props.set("propulsion/fuel_freeze", 1.0 if scn.simulation["fuel_freeze"] else 0.0)
     for i in range(gains["engines"]):
-        props.set(f"fcs/throttle-cmd-norm[{i}]" if i else "fcs/throttle-cmd-norm", 0.6)
+        props.set(f"fcs/throttle-cmd-norm[{i}]" if i else "fcs/throttle-cmd-norm", 0.0 if ground else 0.6)
         if gains["mixture"]:
             props.set(f"fcs/mixture-cmd-norm[{i}]" if i else "fcs/mixture-cmd-norm", 0.87)
+    if ground:
+        props.set("fcs/left-brake-cmd-norm", 1.0)
+        props.set("fcs/right-brake-cmd-norm", 1.0)
     try:
         with _quiet_stdout():
-            fdm.do_trim(1)
+            fdm.do_trim(2 if ground else 1)  # 2: on-ground trim
     except jsbsim.TrimFailureError:
         raise UserError(f"JSBSim could not trim {scn.aircraft} at {ic['speed_kt']:g} kt, {ic['alt_m']:g} m "
                         "(speed outside the aircraft's envelope?)", f"{scn.path}: initial") from None
     except RuntimeError as exc:  # older bindings raise a plain error on trim failure
         raise UserError(f"JSBSim trim failed ({exc})", f"{scn.path}: initial") from None
-    trim = {"aileron": fdm["fcs/aileron-cmd-norm"], "elevator": fdm["fcs/elevator-cmd-norm"],
-            "rudder": fdm["fcs/rudder-cmd-norm"], "throttle": fdm["fcs/throttle-cmd-norm"]}
+    if ground:  # no airborne trim on the ground: the controller takes over bumplessly at lift-off
+        trim = {"aileron": 0.0, "elevator": 0.0, "rudder": 0.0, "throttle": 0.0}
+    else:
+        trim = {"aileron": fdm["fcs/aileron-cmd-norm"], "elevator": fdm["fcs/elevator-cmd-norm"],
+                "rudder": fdm["fcs/rudder-cmd-norm"], "throttle": fdm["fcs/throttle-cmd-norm"]}
     return fdm, props, trim
+
+
+def starts_on_ground(scn: Scenario) -> bool:
+    """Whether ``scn`` starts at rest on the runway (its first segment is a ground one)."""
+    return bool(scn.segments) and scn.segments[0].type in GROUND_START
 
 
 def fly(scn: Scenario, progress=None) -> Trajectory:
@@ -165,10 +184,16 @@ def fly(scn: Scenario, progress=None) -> Trajectory:
         props.node(n).get_double_value for n in ("position/geod-alt-ft", "attitude/phi-rad", "attitude/theta-rad",
                                                   "attitude/psi-rad", "forces/fby-total-lbs",
                                                   "forces/fbz-total-lbs", "inertia/mass-slugs"))
-    g_p, g_q, g_r, g_vc, g_agl, g_gamma, g_vg = (props.node(n).get_double_value for n in CONTROL_PROPS)
+    g_p, g_q, g_r, g_vc, g_agl, g_gamma, g_vg, g_wow = (props.node(n).get_double_value for n in CONTROL_PROPS)
     s_ail, s_ele, s_rud = (props.node(n).set_double_value for n in COMMANDS)
     s_thr = [props.node(f"fcs/throttle-cmd-norm[{i}]" if i else "fcs/throttle-cmd-norm").set_double_value
              for i in range(gains["engines"])]
+    s_steer = props.node("fcs/steer-cmd-norm").set_double_value
+    s_brakes = [props.node(n).set_double_value for n in ("fcs/left-brake-cmd-norm", "fcs/right-brake-cmd-norm")]
+    s_flaps = props.node("fcs/flap-cmd-norm").set_double_value
+    agl_gear = g_agl() * FT_M  # at rest on the gear (ground start) after the ground trim
+    wow_log = array.array("b")
+    last_direct = None
 
     rows, seg_log = array.array("d"), array.array("h")
     extend = rows.extend
@@ -181,7 +206,12 @@ def fly(scn: Scenario, progress=None) -> Trajectory:
     t_last_progress = -1e9
     for seg in scn.segments:
         where = f"{scn.path}: segment[{seg.index}] ({seg.name})"
-        runner = SegmentRunner(seg, where, gains["p_max"], gains["roll_accel_max"], gains["capture_g"])
+        if seg.type in GROUND_SEGMENT_TYPES:
+            runner = GroundRunner(seg, where, gains)
+            runner.agl_gear = agl_gear
+            runner._dt = dt * ctrl_div
+        else:
+            runner = SegmentRunner(seg, where, gains["p_max"], gains["roll_accel_max"], gains["capture_g"])
         first = True
         while True:
             if step % ctrl_div == 0:
@@ -196,27 +226,45 @@ def fly(scn: Scenario, progress=None) -> Trajectory:
                 s.vc = g_vc() * KT_MPS
                 s.gamma = g_gamma()
                 s.vg = g_vg() * FT_M
+                s.dist += s.vg * dt * ctrl_div
+                s.agl = g_agl() * FT_M
+                s.wow = g_wow() > 0.5
                 if first:
                     runner.start(s, speed_target)
                     first = False
                 elif runner.step(s):
                     break
-                _check_health(s, g_agl() * FT_M, floor_mps, where)
+                if not runner.near_ground:
+                    _check_health(s, s.agl, floor_mps, where)
                 if step > max_steps:
                     raise UserError(f"the flight exceeds {MAX_SAMPLES:.0e} samples at t = {t:.0f} s; "
                                     "expected a shorter flight or a lower simulation.sample_rate_hz", where)
-                ail, ele, rud, thr = ctrl.update(s, runner.lat, runner.vert, runner.speed)
+                if runner.direct is not None:  # set directly (on the ground)
+                    ail, ele, rud, thr = last_direct = runner.direct
+                else:
+                    if last_direct is not None:  # the controller takes over from the direct commands
+                        ctrl.track(*last_direct)
+                        last_direct = None
+                    ail, ele, rud, thr = ctrl.update(s, runner.lat, runner.vert, runner.speed)
+                    if runner.direct_throttle is not None:
+                        thr = runner.direct_throttle
                 s_ail(ail)
                 s_ele(ele)
                 s_rud(rud)
+                s_steer(runner.steer)
                 for st in s_thr:
                     st(thr)
+                for sb in s_brakes:
+                    sb(runner.brake)
+                if runner.flaps is not None:
+                    s_flaps(runner.flaps)
                 if progress is not None and t - t_last_progress >= 10.0:
                     progress(t, seg.index)
                     t_last_progress = t
             if step % dec == 0:
                 extend([g() for g in log_get])
                 seg_log.append(seg.index)
+                wow_log.append(g_wow() > 0.5)
             run()
             step += 1
         speed_target = runner.speed
@@ -224,12 +272,25 @@ def fly(scn: Scenario, progress=None) -> Trajectory:
     if step % dec == 0:
         extend([g() for g in log_get])
         seg_log.append(scn.segments[-1].index)
+        wow_log.append(g_wow() > 0.5)
     raw = np.frombuffer(rows, dtype=float).reshape(-1, len(LOG_PROPS)) * np.array([sc for _, sc in LOG_PROPS])
     del rows
     meta = {"kind": "jsbsim", "aircraft": scn.aircraft, "jsbsim_version": jsbsim.__version__,
             "rate_hz": scn.rate_hz, "sample_rate_hz": scn.sample_rate_hz, "scenario": scn.name,
             "flight_hash": scn.flight_hash(), "control_rate_hz": scn.rate_hz / ctrl_div}
+    wow = np.frombuffer(wow_log, dtype=np.int8).astype(bool)
+    if wow.any():  # JSBSim's weight-on-wheels: the spans on the ground
+        meta["on_ground_spans_s"] = on_ground_spans(wow, dt * dec)
+    if scn.segments[0].type == "align":
+        meta["align_s"] = [0.0, float(np.flatnonzero(np.asarray(seg_log) == 0)[-1] * dt * dec)]
     return _to_trajectory(raw, np.asarray(seg_log), dt * dec, tuple(sg.name for sg in scn.segments), meta)
+
+
+def on_ground_spans(wow: np.ndarray, dt: float) -> list[list[float]]:
+    """``[[t_start, t_end], ...]`` (s) of the runs of True in the per-sample ``wow`` flags."""
+    d = np.diff(np.concatenate([[0], wow.astype(np.int8), [0]]))
+    starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1
+    return [[float(a * dt), float(b * dt)] for a, b in zip(starts, stops)]
 
 
 def _check_health(s: FlightState, agl_m: float, floor_mps: float, where: str) -> None:

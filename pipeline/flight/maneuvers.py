@@ -30,7 +30,8 @@ D2R = math.pi / 180.0
 class FlightState:
     """The controller's view of the aircraft at one step (SI), updated in place every step."""
 
-    __slots__ = ("t", "h", "phi", "theta", "psi", "p", "q", "r", "nz", "ny", "vc", "gamma", "vg")
+    __slots__ = ("t", "h", "phi", "theta", "psi", "p", "q", "r", "nz", "ny", "vc", "gamma", "vg", "agl", "wow",
+                 "dist")
 
     def __init__(self):
         for s in self.__slots__:
@@ -163,3 +164,11 @@ class SegmentRunner:
         return self.rolling_out and abs(s.phi) < 1.0 * D2R and abs(s.p) < 2.0 * D2R
 
     _dt = 0.0  # set by the flight loop (roll angle integration)
+    # the flight loop's interface shared with pipeline.flight.ground.GroundRunner: airborne
+    # maneuvers leave the commands to the controller, the brakes off and the flaps as they are
+    direct = None
+    steer = 0.0
+    brake = 0.0
+    flaps = None
+    direct_throttle = None
+    near_ground = False

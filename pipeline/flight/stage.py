@@ -70,7 +70,8 @@ def flight_metrics(traj: Trajectory, kinds: dict[str, str], sample_rate_hz: floa
     load-factor range and mean climb rate; ``duration_s``, ``heading_change_deg`` (unwrapped yaw)
     and ``alt_change_m`` from its first sample to the next segment's first sample (segments tile
     the flight); ``quality`` (:func:`pipeline.flight.quality.segment_quality`: bank overshoot,
-    sideslip, settling and steady parts)."""
+    sideslip, settling and steady parts).  A gate-to-gate flight adds ``on_ground_spans_s``
+    (``[[t0, t1], ...]``, JSBSim's weight on wheels) and ``align_s`` (the alignment's span)."""
     params = params or {}
     phi_deg, gamma_deg, beta_deg, n_z = flight_angles(traj)
     bank = np.abs(phi_deg)
@@ -92,7 +93,11 @@ def flight_metrics(traj: Trajectory, kinds: dict[str, str], sample_rate_hz: floa
                      "alt_change_m": float(traj.alt_m[e] - traj.alt_m[s]),
                      "quality": segment_quality(traj.t_s[m], phi_deg[m], gamma_deg[m], n_z[m], beta_deg[m],
                                                 kinds.get(name, ""), params.get(name))})
-    return {"duration_s": traj.duration_s, "samples": len(traj), "sample_rate_hz": sample_rate_hz,
+    out = {"duration_s": traj.duration_s, "samples": len(traj), "sample_rate_hz": sample_rate_hz,
             "max_load_factor_g": float(n_z.max()), "min_load_factor_g": float(n_z.min()),
             "max_bank_deg": float(bank.max()), "max_v_down_mps": float(np.abs(traj.v_eb_n[:, 2]).max()),
             "max_speed_mps": float(np.linalg.norm(traj.v_eb_n, axis=1).max()), "segments": segs}
+    for key in ("on_ground_spans_s", "align_s"):  # gate to gate: JSBSim's weight on wheels, the alignment
+        if key in traj.meta:
+            out[key] = traj.meta[key]
+    return out
