@@ -13,7 +13,8 @@ from pipeline.flight.quality import BANK_TOL_DEG, LOAD_TOL_G, segment_quality
 from pipeline.flight.stage import record_of
 from pipeline.scenario_files import resolve_scenario
 
-BUNDLED = ["f16_high_g", "b737_climb_cruise", "a320_climb_turns", "c172p_pattern"]
+BUNDLED = ["f16_high_g", "b737_climb_cruise", "a320_climb_turns", "c172p_pattern", "c172p_gate_to_gate",
+           "b737_gate_to_gate"]
 
 
 def _segments(fly_bundled, name):

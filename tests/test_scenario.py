@@ -19,6 +19,8 @@ speed_kt = 100.0
 heading_deg = 0.0
 """
 LEVEL = '\n[[segment]]\ntype = "level"\nduration_s = 5.0\n'
+ALIGN = '\n[[segment]]\ntype = "align"\nduration_s = 300.0\n'
+TAKEOFF = '\n[[segment]]\ntype = "takeoff"\nrotate_speed_kt = 55.0\nclimb_speed_kt = 70.0\n'
 
 BAD = [
     (BASE + LEVEL + "bogus = 1\n", "segment[0]: unknown key 'bogus'"),
@@ -36,6 +38,18 @@ BAD = [
     (BASE + '\n[[segment]]\ntype = "hold"\nduration_s = 5.0\n', "'hold' segments are for aircraft = \"stationary\" only"),
     ('aircraft = "c172p"\n[initial\n', "not valid TOML"),
     (BASE.replace("alt_m = 1000.0", "alt_m = nan") + LEVEL, "alt_m: expected a finite number"),
+    # gate to gate: the order of ground and air segments (issue 17)
+    (BASE + LEVEL + '\n[[segment]]\ntype = "align"\nduration_s = 300.0\n',
+     "segment[1].type: an 'align' segment must be the first segment"),
+    (BASE + LEVEL + TAKEOFF, "segment[1].type: a 'takeoff' segment needs the aircraft on the ground; it is airborne after segment[0] (level)"),
+    (BASE + TAKEOFF, "initial.speed_kt: expected speed_kt = 0 (at rest on the runway)"),
+    (BASE.replace("speed_kt = 100.0", "speed_kt = 0.0") + ALIGN + LEVEL,
+     "segment[1].type: a 'level' segment needs the aircraft in the air; it is on the ground after segment[0] (align)"),
+    (BASE.replace("speed_kt = 100.0", "speed_kt = 0.0") + ALIGN + TAKEOFF + '\n[[segment]]\ntype = "taxi"\ndistance_m = 10.0\n',
+     "segment[2].type: a 'taxi' segment needs the aircraft on the ground; it is airborne after segment[1] (takeoff)"),
+    (BASE.replace("speed_kt = 100.0", "speed_kt = 0.0") + ALIGN + '\n[[segment]]\ntype = "approach"\nspeed_kt = 65.0\n',
+     "segment[1].type: a 'approach' segment needs the aircraft in the air"),
+    (BASE.replace("speed_kt = 100.0", "speed_kt = 0.0") + ALIGN.replace("300.0", "10.0"), "segment[0].duration_s: expected a value >= 60"),
 ]
 
 
@@ -77,7 +91,8 @@ def test_flight_hash_ignores_analysis_sections():
 
 FLIGHT_ERRORS = [
     (BASE.replace("speed_kt = 100.0", "speed_kt = 400.0") + LEVEL, r"initial: JSBSim could not trim c172p at 400 kt"),
-    (BASE + '\n[[segment]]\ntype = "descent"\ntarget_alt_m = 0.0\nfpa_deg = 8.0\n', "flew into the ground"),
+    # below the terrain (sea level here): a descent to 0 m now levels off ahead of it, above ground
+    (BASE + '\n[[segment]]\ntype = "descent"\ntarget_alt_m = -100.0\nfpa_deg = 8.0\n', "flew into the ground"),
     # a controller that cannot hold the aircraft (commanded below stall speed): stall, then lost
     (BASE + '\n[[segment]]\ntype = "speed"\ntarget_speed_kt = 30.0\n',
      r"segment\[0\] \(0:speed\): the (controller lost the aircraft|aircraft flew into the ground) at t = "),

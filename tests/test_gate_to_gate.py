@@ -1,0 +1,143 @@
+"""Gate-to-gate flights (issue 17): at rest on the runway, aligned, taxied, took off, flew, landed
+and stopped, on JSBSim's ground reactions.  Short variants of the bundled scenarios (1-min
+alignment, a short circuit) keep the test fast; the segment types are the bundled ones."""
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pytest
+
+from pipeline import earth, scenario
+from pipeline.flight.stage import record_of
+
+SHORT = {
+    "c172p": """aircraft = "c172p"
+[initial]
+lat_deg = 45.2
+lon_deg = 7.65
+alt_m = 300.0
+speed_kt = 0.0
+heading_deg = 360.0
+[[segment]]
+type = "align"
+duration_s = 60.0
+[[segment]]
+type = "taxi"
+distance_m = 60.0
+[[segment]]
+type = "takeoff"
+rotate_speed_kt = 55.0
+climb_speed_kt = 70.0
+climb_fpa_deg = 4.0
+[[segment]]
+type = "climb"
+target_alt_m = 750.0
+fpa_deg = 4.0
+[[segment]]
+type = "turn"
+bank_deg = 25.0
+heading_change_deg = 180.0
+[[segment]]
+type = "approach"
+speed_kt = 65.0
+flare_agl_m = 10.0
+[[segment]]
+type = "landing"
+""",
+    "737": """aircraft = "737"
+[initial]
+lat_deg = 48.35
+lon_deg = 11.78
+alt_m = 450.0
+speed_kt = 0.0
+heading_deg = 80.0
+[[segment]]
+type = "align"
+duration_s = 60.0
+[[segment]]
+type = "takeoff"
+rotate_speed_kt = 145.0
+climb_speed_kt = 180.0
+climb_fpa_deg = 5.0
+end_agl_m = 300.0
+flaps = 0.3
+[[segment]]
+type = "climb"
+target_alt_m = 1000.0
+fpa_deg = 4.0
+[[segment]]
+type = "turn"
+bank_deg = 25.0
+heading_change_deg = 180.0
+[[segment]]
+type = "approach"
+speed_kt = 160.0
+flare_agl_m = 15.0
+flaps = 0.5
+[[segment]]
+type = "landing"
+""",
+}
+
+
+@functools.lru_cache(maxsize=None)
+def _flown(aircraft: str):
+    from pipeline.flight.truth import make_truth
+
+    scn = scenario.parse_text(SHORT[aircraft], f"g2g_{aircraft}.toml")
+    tr = make_truth(scn)
+    return scn, tr, record_of(tr, scn).flight
+
+
+@pytest.mark.parametrize("aircraft", ["c172p", "737"])
+def test_gate_to_gate_starts_and_ends_at_rest_on_the_ground(aircraft):
+    """Starts at rest on the runway, climbs > 300 m above it, ends at rest on the ground; the
+    on-ground spans (JSBSim's weight on wheels) cover the start and the end."""
+    scn, tr, fm = _flown(aircraft)
+    speed = np.linalg.norm(tr.v_eb_n, axis=1)
+    runway = tr.alt_m[0]
+    assert abs(runway - scn.initial["alt_m"]) < 3.0  # the CG on the gear, a few feet above the runway
+    assert speed[0] < 1e-3 and speed[-1] < 0.1
+    assert tr.alt_m.max() - runway > 300.0
+    assert abs(tr.alt_m[-1] - runway) < 0.5  # back on the same (flat) runway height
+    spans = fm["on_ground_spans_s"]
+    assert spans[0][0] == 0.0 and spans[0][1] > fm["align_s"][1]  # aligned, then rolled on the ground
+    assert spans[-1][1] == pytest.approx(tr.t_s[-1])
+    airborne = tr.t_s[-1] - sum(b - a for a, b in spans)
+    assert airborne > 120.0
+    align = tr.t_s <= fm["align_s"][1]
+    # brakes set: at rest while the INS aligns, once the gear has settled from JSBSim's ground
+    # trim (a few cm/s in the first seconds)
+    assert speed[align].max() < 0.1 and speed[align & (tr.t_s > 10.0)].max() < 1e-3
+
+
+@pytest.mark.parametrize("aircraft", ["c172p", "737"])
+def test_ground_reactions_are_jsbsims(aircraft):
+    """The specific force on the ground is JSBSim's gear reaction, not a kinematic shortcut: at
+    rest (the gear settled) it balances gravity (|f| = g of our gravity model within 0.1 %, f along the body z axis
+    tilted by the gear's pitch), and over the whole flight, ground roll and touchdown included,
+    the mechanization C_b_n f + g − (2 ω_ie + ω_en) × v reproduces JSBSim's acceleration
+    (the bound of test_flight's check: 1e-7 m/s²)."""
+    _, tr, fm = _flown(aircraft)
+    align = (tr.t_s <= fm["align_s"][1]) & (tr.t_s > 10.0)  # the gear settled from the ground trim
+    g = np.linalg.norm(earth.gravity_n(tr.lat_rad[align], tr.lon_rad[align], tr.alt_m[align]), axis=1)
+    assert np.abs(np.linalg.norm(tr.f_ib_b[align], axis=1) / g - 1.0).max() < 1e-3
+    a = earth.mechanization_a_eb_n(tr.C_b_n, tr.f_ib_b, tr.lat_rad, tr.lon_rad, tr.alt_m, tr.v_eb_n)
+    assert np.abs(a - tr.a_eb_n).max() < 1e-7
+    # the takeoff roll accelerates on thrust against rolling friction: forward specific force
+    # well above zero while on the ground after the alignment, and the touchdown shows in n
+    roll = (tr.t_s > fm["align_s"][1]) & (tr.t_s < fm["on_ground_spans_s"][0][1])
+    assert tr.f_ib_b[roll, 0].max() > 1.0
+
+
+def test_gate_to_gate_transitions_are_flyable():
+    """The takeoff lifts off at about the rotation speed and the landing flares: the sink rate at
+    touchdown is a fraction of the glide's (3° at the approach speed)."""
+    scn, tr, fm = _flown("c172p")
+    lift = int(np.searchsorted(tr.t_s, fm["on_ground_spans_s"][0][1]))
+    td = int(np.searchsorted(tr.t_s, fm["on_ground_spans_s"][-1][0]))
+    v_lift_kt = np.linalg.norm(tr.v_eb_n[lift]) / earth.KT_MPS
+    assert 50.0 < v_lift_kt < 75.0
+    glide_sink = 65.0 * earth.KT_MPS * np.tan(np.radians(3.0))
+    assert tr.v_eb_n[td - 1, 2] < 0.7 * glide_sink
