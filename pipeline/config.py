@@ -71,6 +71,7 @@ def resolve(scn: Scenario) -> RunConfig:
         ins = dataclasses.replace(ins, imu_rate_hz=float(scn.sample_rate_hz))
     outputs = parse_outputs_section(scn.section("outputs"), where("outputs"))
     aiding = parse_aiding_section(scn.section("aiding"), where("aiding"), tuple(s.name for s in scn.segments))
+    sources = _with_alignment(scn, sources, where)
     _check_combinations(scn, ins, where)
     if aiding is not None and scn.is_stationary:
         dur = _nominal_duration_s(scn)
@@ -79,6 +80,18 @@ def resolve(scn: Scenario) -> RunConfig:
                 raise UserError(f"outage starts at {o.start_s:g} s, after the flight's {dur:g} s",
                                 f"{where('aiding')}.outage[{i}].start_s")
     return RunConfig(scn, sources, analysis, ins, outputs, aiding)
+
+
+def _with_alignment(scn: Scenario, sources, where):
+    """A flight that begins with an ``align`` segment takes its initial tilt and heading errors
+    from that alignment (:mod:`pipeline.model.alignment`), not from ``[imu.initial]``."""
+    if not scn.segments or scn.segments[0].type != "align":
+        return sources
+    if any(sources.initial.tilt_sigma_rad):
+        raise UserError("a flight that begins with an 'align' segment takes its initial tilt and heading errors "
+                        "from the alignment (levelling and gyrocompassing on the IMU's own errors); expected no "
+                        "tilt_sigma here", f"{where('imu')}.initial.tilt_sigma")
+    return dataclasses.replace(sources, alignment_s=float(scn.segments[0]["duration_s"]))
 
 
 def _check_combinations(scn: Scenario, ins: InsConfig, where) -> None:

@@ -204,8 +204,22 @@ def scenario_section(run, led: Ledger) -> dict:
             sources.append({"name": fmt(s.get("name")), "kind": fmt(s.get("kind")), "sigma": sigma,
                             "unit": fmt(s.get("unit")) if s.get("unit") else "", "tau_s": cellv("tau_s"),
                             "display": disp, "display_unit": usual[0] if usual else ""})
+    alignment = []
+    al = imu.get("alignment") if isinstance(imu, dict) else None
+    if isinstance(al, dict):  # the initial tilts from a stationary alignment (pipeline.model.alignment)
+        src = f"{imu_src}.alignment"
+        alignment.append({"what": "alignment duration", "unit": "s", "value": led.add(al["duration_s"], f"{src}.duration_s"),
+                          "closed": None})
+        alignment.append({"what": "navigation starts at", "unit": "s",
+                          "value": led.add(al["nav_start_s"], f"{src}.nav_start_s"), "closed": None})
+        for j, lab in enumerate(("ψ_N (levelling)", "ψ_E (levelling)", "ψ_D heading (gyrocompassing)")):
+            alignment.append({"what": f"initial {lab} σ", "unit": "rad",
+                              "value": led.add(al["tilt_sigma_rad"][j], f"{src}.tilt_sigma_rad[{j}]"),
+                              "closed": led.add(al["tilt_sigma_closed_form_rad"][j],
+                                                f"{src}.tilt_sigma_closed_form_rad[{j}]")})
     imu_raw = raw.get("imu")
     return {
+        "alignment": alignment,
         "name": run.name, "description": raw.get("description", ""),
         "aircraft": run.metrics.get("aircraft") or run.manifest.get("aircraft") or raw.get("aircraft", ""),
         "initial": init_rows, "commanded": commanded, "imu": imu_rows, "sources": sources,

@@ -254,12 +254,19 @@ class BaroErrors:
 
 @dataclass(frozen=True)
 class ErrorSources:
-    """Everything that makes the INS drift.  All processes are mutually independent."""
+    """Everything that makes the INS drift.  All processes are mutually independent.
+
+    ``alignment_s`` > 0: the navigation starts after a stationary alignment of that duration
+    (a flight that begins with an ``align`` segment), and the initial tilt and heading errors are
+    not :attr:`initial` ``.tilt_sigma_rad`` but those the alignment leaves from the IMU's own
+    errors (:mod:`pipeline.model.alignment`): correlated with the sensor errors that cause them.
+    """
 
     imu: ImuErrors = field(default_factory=ImuErrors)
     initial: InitialErrors = field(default_factory=InitialErrors)
     gravity: GravityDisturbance | None = None
     baro: BaroErrors | None = None
+    alignment_s: float = 0.0
 
     def components(self) -> dict[str, "ErrorSources"]:
         """One :class:`ErrorSources` per independent process, keyed ``group.term`` (e.g.
@@ -272,7 +279,8 @@ class ErrorSources:
             for name, proc in getattr(self.imu, sensor).items():
                 if _nonzero(proc):
                     imu = replace(empty_imu, **{sensor: SensorErrors(**{name: proc})})
-                    out[f"{sensor}.{name}"] = ErrorSources(imu=imu)
+                    # with an alignment, a sensor term comes with the initial tilt it leaves
+                    out[f"{sensor}.{name}"] = ErrorSources(imu=imu, alignment_s=self.alignment_s)
         ini = self.initial
         for key, name in (("position", "position_sigma_m"), ("velocity", "velocity_sigma_mps"),
                           ("tilt", "tilt_sigma_rad")):

@@ -29,6 +29,17 @@ class TruthRecord(Record):
     def metrics(self) -> dict:
         return {"flight": self.flight}
 
+    @property
+    def nav(self) -> Trajectory:
+        """The part of the flight the INS navigates: from the end of the alignment when the
+        flight begins with one (``meta["align_s"]``), else all of it.  The covariance analysis
+        and the replicas start here, with the alignment's initial errors."""
+        span = self.traj.meta.get("align_s")
+        if not span:
+            return self.traj
+        k = int(np.searchsorted(self.traj.t_s, span[1] - 1e-9))
+        return self.traj.slice(k, len(self.traj))
+
     def arrays(self) -> dict:
         return {"truth.npz": self.traj.npz_arrays(), **(self.extras or {})}
 

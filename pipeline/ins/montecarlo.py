@@ -121,7 +121,8 @@ def monte_carlo(traj: Trajectory | im.ImuIncrements, sources: ErrorSources, conf
     where = config.where
     imu = traj if isinstance(traj, im.ImuIncrements) else _synth(traj, config)
     oe = _out_every(imu, config.output_interval_s)
-    inputs = rz.realize(_used_sources(sources, config), imu, config.runs, config.seed, where)
+    inputs = rz.realize(_used_sources(sources, config), imu, config.runs, config.seed, where,
+                        model=config.model_config(mechanization))
     t0 = time.perf_counter()
     out = replica.run(imu, mechanization, inputs, vertical=config.vertical,
                       baro_tau_s=config.baro_tau_s, baro_order=config.baro_order, out_every=oe,

@@ -18,6 +18,10 @@ interval ``dt``):
 * gravity disturbance (ξ, ζ, Δg): Gauss-Markov in horizontal distance, ``φ_k = e^(−Δd_k/d)``,
   ``Δd_k`` = mean horizontal ground speed of interval k times dt, along the *true* path.
 
+After an alignment (``sources.alignment_s > 0``) the initial tilt of each run follows from its
+own draws (:func:`_aligned_tilts`), three more standard normals per run drawn last for the
+alignment's averaged white noise.
+
 Initial position errors are given north/east/down in metres and converted to
 ``δL = n/(R_N+h)``, ``δλ = e/((R_E+h) cos L)``, ``δh = −d``.
 """
@@ -115,8 +119,13 @@ def gravity_steps(sources: src.ErrorSources, truth, dt: float) -> tuple[np.ndarr
 
 
 def realize(sources: src.ErrorSources, imu: im.ImuIncrements, runs: int, seed: int,
-            where: str = "ins") -> ErrorInputs:
-    """``runs`` independent realizations of ``sources`` for the flight of ``imu``."""
+            where: str = "ins", model=None) -> ErrorInputs:
+    """``runs`` independent realizations of ``sources`` for the flight of ``imu``.
+
+    With an alignment (``sources.alignment_s > 0``) each run's initial tilt is the one its own
+    draws leave (:func:`pipeline.model.alignment.alignment_errors` on ``model``, the replica's
+    :class:`~pipeline.model.error_model.ModelConfig`, at the first sample), plus the averaged
+    white noise drawn after everything else."""
     if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 1:
         raise UserError(f"expected a Monte Carlo run count >= 1, got {runs!r}", f"{where}.runs")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -160,11 +169,39 @@ def realize(sources: src.ErrorSources, imu: im.ImuIncrements, runs: int, seed: i
         proc0[r, im.E_DG - o:im.E_DG - o + 3] = cg.standard_normal(3) * dg_sig
         zg = cg.standard_normal()
         proc0[r, im.E_BGM - o] = zg * baro.bias.sigma[0] if baro_gm else 0.0
+    if sources.alignment_s > 0:
+        _aligned_tilts(sources, tr, model, gens, P, proc0, x0)
     active = _active_columns(Q, dg_q)
     noise = NoiseStreams([n for _, n in gens], active) if active.size else None
     meta = {"master_seed": seed, "runs": runs, "active_noise_columns": active.tolist(),
             "grade": sources.imu.grade}
     return ErrorInputs(P, Q, proc0, x0, dg_phi, dg_q, noise, seeds, meta)
+
+
+#: where each sensor error an alignment sees lives in a run's draws: (array, first column)
+_SEEN_COLUMNS = {("gyro", "bias"): ("P", im.P_GBIAS), ("gyro", "scale_factor"): ("P", im.P_GSF),
+                 ("accel", "bias"): ("P", im.P_ABIAS), ("accel", "scale_factor"): ("P", im.P_ASF),
+                 ("gyro", "bias_instability"): ("proc0", im.E_GGM - im.E_GGM),
+                 ("accel", "bias_instability"): ("proc0", im.E_AGM - im.E_GGM)}
+
+
+def _aligned_tilts(sources, truth, model, gens, P, proc0, x0) -> None:
+    """Set each run's initial tilt ``x0[:, 5:8]`` to what the alignment leaves from its draws."""
+    from pipeline.model.alignment import alignment_errors, start_model
+    from pipeline.model.error_model import Kinematics, ModelConfig
+
+    al = alignment_errors(start_model(Kinematics.from_trajectory(truth), model or ModelConfig()), sources)
+    tilt = np.zeros((len(x0), 3))
+    for label, v in al.per_state.items():
+        sensor, term, axis = label.split(".")
+        arr, col = _SEEN_COLUMNS[(sensor, term)]
+        vals = (P if arr == "P" else proc0)[:, col + "xyz".index(axis)]
+        tilt += vals[:, None] * v[None, :]
+    w, V = np.linalg.eigh(al.noise_cov)  # a square root of a (possibly singular) covariance
+    L = V * np.sqrt(np.clip(w, 0.0, None))
+    for r, (cg, _) in enumerate(gens):  # drawn last: runs without an alignment keep their draws
+        tilt[r] += L @ cg.standard_normal(3)
+    x0[:, 5:8] = tilt + x0[:, 5:8]
 
 
 def _active_columns(Q: np.ndarray, dg_q: np.ndarray) -> np.ndarray:

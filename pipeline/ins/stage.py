@@ -111,7 +111,7 @@ class MonteCarloRecord(Record):
 
 def run(cfg, inputs, out=None, progress=None) -> MonteCarloRecord:
     ins = cfg.ins
-    traj = inputs["truth"].traj
+    traj = inputs["truth"].nav  # from the end of an alignment, if any
     cov_rec = inputs.get("covariance")
     imu = im.synthesize(traj, ins.imu_rate_hz, where=f"{ins.where}.imu_rate_hz")
     runs, closure, cov, cons, lvn, same = {}, {}, {}, {}, {}, {}

@@ -36,6 +36,7 @@ import numpy as np
 from pipeline.errors.sources import (ErrorSources, GaussMarkov, RandomConstant, RandomWalk,
                                      WhiteNoise)
 from pipeline.model import earth_cs
+from pipeline.model.alignment import alignment_errors, start_model
 from pipeline.model.error_model import IPSI, IV, Kinematics, LinearModel, ModelConfig, linearize
 from pipeline.usererror import UserError
 
@@ -66,6 +67,7 @@ class StepModel:
     lat_rad: np.ndarray
     lon_rad: np.ndarray
     alt_m: np.ndarray
+    start: LinearModel | None = None  # the model at the first sample (an alignment's initial errors)
 
     @property
     def n_steps(self) -> int:
@@ -166,7 +168,7 @@ def step_model(kin: Kinematics, t_s: np.ndarray, config: ModelConfig, step_s: fl
         v = kin.v_eb_n[a:b + 1]
         speed[s0:s1] = mean(np.hypot(v[:, 0], v[:, 1]))
     return StepModel(config, t_s[idx], idx, F, G, GGt, speed, np.asarray(kin.lat_rad)[idx],
-                     np.asarray(kin.lon_rad)[idx], np.asarray(kin.alt_m)[idx])
+                     np.asarray(kin.lon_rad)[idx], np.asarray(kin.alt_m)[idx], start_model(kin, config))
 
 
 # ----------------------------------------------------------------------------- augmentation
@@ -263,6 +265,14 @@ def augment(sm: StepModel, sources: ErrorSources) -> Augmented:
     P0 = np.zeros((m, m))
     P0[:n, :n] = initial_nav_covariance(sources, sm.config, float(sm.lat_rad[0]), float(sm.alt_m[0]))
     P0[np.arange(n, m), np.arange(n, m)] = p0
+    if sources.alignment_s > 0:  # the tilt the alignment leaves, correlated with its causes
+        al = alignment_errors(sm.start, sources)
+        P0[IPSI, IPSI] += al.noise_cov
+        for j, lab in enumerate(labels):
+            v = al.per_state.get(lab)
+            if v is not None:
+                P0[IPSI, n + j] = P0[n + j, IPSI] = v * p0[j]
+                P0[IPSI, IPSI] += np.outer(v, v) * p0[j]
     return Augmented(F, Qc, P0, tuple(sm.config.state_names) + tuple(labels))
 
 

@@ -17,6 +17,7 @@ from pipeline.errors.sources import ErrorSources
 from pipeline.model.budget import METRICS, ErrorBudget
 from pipeline.model.covariance import CovarianceResult, StepModel, propagate, step_model
 from pipeline.model.error_model import Kinematics
+from pipeline.earth import OMEGA_IE_RPS
 from pipeline.record import Record
 
 
@@ -35,7 +36,10 @@ class CovarianceRecord(Record):
         m = self.result.to_metrics()
         m["model"]["max_angle_rad"] = self.max_angle_rad
         m["steps"] = int(self.step_model.n_steps)
-        return {"imu": sources_metrics(self.sources, self.result.config.mechanization), "covariance": m}
+        imu = sources_metrics(self.sources, self.result.config.mechanization)
+        if self.sources.alignment_s > 0:
+            imu["alignment"] = alignment_metrics(self.sources, self.step_model, self.result)
+        return {"imu": imu, "covariance": m}
 
     def arrays(self) -> dict:
         r = self.result
@@ -52,7 +56,7 @@ class CovarianceRecord(Record):
 
 
 def covariance(cfg, inputs, out=None, progress=None) -> CovarianceRecord:
-    traj = inputs["truth"].traj
+    traj = inputs["truth"].nav  # from the end of an alignment, if any
     a = cfg.analysis
     t0 = time.perf_counter()
     sm = step_model(Kinematics.from_trajectory(traj), traj.t_s, a.model, a.step_s, a.max_angle_rad)
@@ -84,6 +88,21 @@ def budget(cfg, inputs, out=None, progress=None) -> BudgetRecord:
              for name, comp in cov.sources.components().items()}
     metrics = tuple(k for k in METRICS if cfg.analysis.model.states == 9 or k != "sigma_v_m")
     return BudgetRecord(ErrorBudget(cov.result, parts, metrics))
+
+
+def alignment_metrics(sources: ErrorSources, sm: StepModel, result: CovarianceResult) -> dict:
+    """``metrics.json["imu"]["alignment"]``: the alignment's duration, the initial tilt σ the
+    covariance starts from (ψ_N, ψ_E, ψ_D, rad) and the textbook closed form of the same
+    (:func:`pipeline.model.alignment.closed_form_sigma_rad`), the navigation's start time."""
+    from pipeline.model.alignment import alignment_errors, closed_form_sigma_rad
+    from pipeline.model.error_model import IV
+
+    lm = sm.start
+    g = float(np.linalg.norm(lm.g_n[0]))
+    closed = closed_form_sigma_rad(sources, lm.G_accel[0][IV], float(sm.lat_rad[0]), g, OMEGA_IE_RPS)
+    return {"duration_s": sources.alignment_s, "nav_start_s": float(sm.t_s[0]),
+            "tilt_sigma_rad": [float(x) for x in alignment_errors(lm, sources).tilt_sigma_rad(sources)],
+            "tilt_sigma_closed_form_rad": [float(x) for x in closed]}
 
 
 def sources_metrics(sources: ErrorSources, mechanization: str) -> dict:
