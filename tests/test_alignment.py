@@ -128,3 +128,16 @@ def test_navigation_grade_hour_with_alignment_differs_from_hand_set():
     assert a.sigma_h_m[-1] < 0.8 * h.sigma_h_m[-1]
     var = sum(_hour_at_rest(c).sigma_h_m[-1] ** 2 for c in aligned.components().values())
     assert math.sqrt(var) == pytest.approx(a.sigma_h_m[-1], rel=0.02)
+
+
+def test_hand_set_tilt_with_an_alignment_is_one_clear_error(tmp_path, capsys):
+    """A flight that begins with align takes its tilts from the alignment: a hand-set
+    [imu.initial] tilt is refused with one line naming the file and key (exit code 2)."""
+    from pipeline.cli import main
+    from tests.test_gate_to_gate import SHORT
+
+    f = tmp_path / "g2g.toml"
+    f.write_text(SHORT["c172p"] + '\n[imu]\ngrade = "navigation"\n[imu.initial]\ntilt_sigma_deg = [0.01, 0.01, 0.1]\n')
+    assert main(["validate", str(f)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(f) in err[0] and "imu.initial.tilt_sigma" in err[0] and "align" in err[0]
