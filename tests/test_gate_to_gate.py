@@ -61,7 +61,8 @@ rotate_speed_kt = 145.0
 climb_speed_kt = 180.0
 climb_fpa_deg = 5.0
 end_agl_m = 300.0
-flaps = 0.3
+flaps = 0.5
+pitch_deg = 10.0
 [[segment]]
 type = "climb"
 target_alt_m = 1000.0
@@ -73,7 +74,7 @@ heading_change_deg = 180.0
 [[segment]]
 type = "approach"
 speed_kt = 160.0
-flare_agl_m = 15.0
+flare_agl_m = 30.0
 flaps = 0.5
 [[segment]]
 type = "landing"
@@ -131,13 +132,16 @@ def test_ground_reactions_are_jsbsims(aircraft):
     assert tr.f_ib_b[roll, 0].max() > 1.0
 
 
-def test_gate_to_gate_transitions_are_flyable():
-    """The takeoff lifts off at about the rotation speed and the landing flares: the sink rate at
-    touchdown is a fraction of the glide's (3° at the approach speed)."""
-    scn, tr, fm = _flown("c172p")
-    lift = int(np.searchsorted(tr.t_s, fm["on_ground_spans_s"][0][1]))
-    td = int(np.searchsorted(tr.t_s, fm["on_ground_spans_s"][-1][0]))
+@pytest.mark.parametrize("aircraft,rotate_kt,approach_kt", [("c172p", 55.0, 65.0), ("737", 145.0, 160.0)])
+def test_gate_to_gate_transitions_are_flyable(aircraft, rotate_kt, approach_kt):
+    """The takeoff lifts off after rotating, within 20 kt above the rotation speed (ground speed
+    in calm air, a few % above the calibrated airspeed at the runway's height), and the landing
+    flares: the sink rate at touchdown is below 70 % of the glide's (3° at the approach speed)."""
+    _, tr, fm = _flown(aircraft)
+    spans = fm["on_ground_spans_s"]
+    lift = int(np.searchsorted(tr.t_s, spans[0][1]))
+    td = int(np.searchsorted(tr.t_s, spans[1][0]))
     v_lift_kt = np.linalg.norm(tr.v_eb_n[lift]) / earth.KT_MPS
-    assert 50.0 < v_lift_kt < 75.0
-    glide_sink = 65.0 * earth.KT_MPS * np.tan(np.radians(3.0))
-    assert tr.v_eb_n[td - 1, 2] < 0.7 * glide_sink
+    assert rotate_kt < v_lift_kt < rotate_kt + 20.0
+    glide_sink = approach_kt * earth.KT_MPS * np.tan(np.radians(3.0))
+    assert 0.0 < tr.v_eb_n[td - 1, 2] < 0.7 * glide_sink

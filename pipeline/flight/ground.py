@@ -28,7 +28,7 @@ from pipeline.scenario import Segment
 from pipeline.usererror import UserError
 
 
-FLARE_MARGIN_M = 1.5
+FLARE_MARGIN_M = 2.5
 
 
 def _clip(x: float, lo: float, hi: float) -> float:

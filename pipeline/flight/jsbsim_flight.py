@@ -48,7 +48,7 @@ LOG_PROPS = (
     ("forces/fbx-total-lbs", LBF_N), ("forces/fby-total-lbs", LBF_N), ("forces/fbz-total-lbs", LBF_N),
     ("inertia/mass-slugs", SLUG_KG),
 )
-CONTROL_RATE_HZ = 50.0
+CONTROL_RATE_HZ = 100.0
 CONTROL_PROPS = ("velocities/p-rad_sec", "velocities/q-rad_sec", "velocities/r-rad_sec", "velocities/vc-kts",
                  "position/h-agl-ft", "flight-path/gamma-rad", "velocities/vg-fps", "gear/wow")
 GROUND_SEGMENT_TYPES = ("align", "taxi", "takeoff", "approach", "landing")
