@@ -465,7 +465,9 @@ def flight_reference(table) -> list[str]:
         "`takeoff` need the aircraft on the ground, every other segment needs it in the air; `takeoff`",
         "leaves the ground and `landing` (flare, touchdown, rollout to rest) returns to it. When the",
         "flight begins with `align`, the INS's initial tilt and heading errors follow from its own",
-        "sensor errors over the alignment (`docs/alignment.md`).", "",
+        "sensor errors over the alignment (`docs/alignment.md`). Tuned and tested gate to gate: `c172p`",
+        "and `737` (the `A320`'s approach saturates the elevator loop of our controller, and the `f16` is",
+        "not tuned on the ground); a touchdown above 3 m/s of sink stops the flight with an error.", "",
     ]
     ends = {"level": "duration", "climb": "altitude reached", "descent": "altitude reached",
             "turn": "heading change reached", "s_turn": "all reversals flown",

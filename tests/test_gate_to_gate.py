@@ -145,3 +145,17 @@ def test_gate_to_gate_transitions_are_flyable(aircraft, rotate_kt, approach_kt):
     assert rotate_kt < v_lift_kt < rotate_kt + 20.0
     glide_sink = approach_kt * earth.KT_MPS * np.tan(np.radians(3.0))
     assert 0.0 < tr.v_eb_n[td - 1, 2] < 0.7 * glide_sink
+
+
+def test_an_unflyable_approach_is_a_clear_error(tmp_path, cli):
+    """A 6° glide at 90 kt with a 3-m flare touches down at ~4.8 m/s (90 kt · sin 6° minus what
+    3 m of flare can take off): above the 3-m/s hard-landing limit, the flight stops with one
+    error line naming the file and segment (exit code 2), not a silently broken truth."""
+    f = tmp_path / "hard.toml"
+    f.write_text(SHORT["c172p"].replace('speed_kt = 65.0\nflare_agl_m = 10.0',
+                                        'speed_kt = 90.0\nglide_deg = 6.0\nflare_agl_m = 3.0'))
+    res = cli("fly", str(f), "-o", str(tmp_path / "run"), "-q")
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(f) in lines[0] and "landing): hard landing: touchdown at" in lines[0]
+    assert "Traceback" not in res.stderr

@@ -29,6 +29,9 @@ from pipeline.usererror import UserError
 
 
 FLARE_MARGIN_M = 2.5
+#: a touchdown faster than this (m/s of sink) ends the flight with an error: a structural
+#: hard-landing limit of transport and light aircraft is about 3 m/s (10 ft/s)
+HARD_LANDING_MPS = 3.0
 
 
 def _clip(x: float, lo: float, hi: float) -> float:
@@ -160,6 +163,11 @@ class GroundRunner:
             self.vert = ("gamma", math.atan(hdot / vg))
             self.direct_throttle = 0.0
             if s.wow:
+                sink = -s.vg * math.tan(s.gamma)
+                if sink > HARD_LANDING_MPS:
+                    raise UserError(f"hard landing: touchdown at {sink:.1f} m/s sink rate (t = {s.t:.1f} s, "
+                                    f"{s.vc / KT_MPS:.0f} kt, pitch {s.theta / D2R:.1f} deg), above {HARD_LANDING_MPS:g} m/s; "
+                                    "expected a flyable approach (speed, flaps, glide_deg, flare_agl_m)", self.where)
                 self.phase = "rollout"
                 self.t_td = s.t
         if self.phase == "rollout":
