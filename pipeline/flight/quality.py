@@ -4,8 +4,8 @@ Per segment (``metrics.json["flight"]["segments"][i]["quality"]``), from the tru
 (calm air assumed for sideslip; the air-relative velocity is not recorded):
 
 * ``bank_cmd_deg``: the commanded |bank| of a turn or S-turn, 0 for wings-level segments
-  (level, climb, descent, speed), ``None`` for maneuvers without a bank command (pull-up,
-  push-over, roll);
+  (level, climb, descent, speed, approach), ``None`` for maneuvers without a bank command
+  (pull-up, push-over, roll) and on the ground (align, taxi, takeoff, landing);
 * ``bank_overshoot_deg``: max |φ| over the segment minus ``bank_cmd_deg`` (turns and S-turns);
 * ``sideslip_max_deg``: max |β|, ``β = asin(v_y / |v|)`` of the ground velocity in body axes;
 * ``settle_s``, ``steady_s``, ``exit_s``: the **steady part** is the longest run of samples in
@@ -16,7 +16,7 @@ Per segment (``metrics.json["flight"]["segments"][i]["quality"]``), from the tru
   ``settle_s`` is the time from the segment's start to that run (the **settling part**: the
   transition out of the previous segment), ``steady_s`` its length, ``exit_s`` the time after it
   (a turn's roll-out).  ``None`` for segments without a steady state (pull-up, push-over, roll,
-  S-turn) or without one reached;
+  S-turn, the ground segments) or without one reached;
 * ``settling_load_factor_{min,max}_g`` and ``steady_load_factor_{min,max}_g``: the load factor
   ``n = −f_z/g0`` over each part; ``steady_bank_{min,max}_deg``: |φ| over the steady part.
 
@@ -34,7 +34,7 @@ FPA_TOL_DEG = 0.5
 LOAD_TOL_G = 0.05
 
 #: segment types with a steady state (their commanded bank and flight-path angle, deg)
-_WINGS_LEVEL = ("level", "climb", "descent", "speed")
+_WINGS_LEVEL = ("level", "climb", "descent", "speed", "approach")
 _BANKED = ("turn", "s_turn")
 
 
@@ -46,6 +46,8 @@ def steady_target(kind: str, params: dict) -> tuple[float, float] | None:
         return 0.0, params["fpa_deg"]
     if kind == "descent":
         return 0.0, -params["fpa_deg"]
+    if kind == "approach":
+        return 0.0, -params["glide_deg"]
     if kind == "turn":
         return params["bank_deg"], params["fpa_deg"]
     return None
