@@ -141,3 +141,29 @@ def test_hand_set_tilt_with_an_alignment_is_one_clear_error(tmp_path, capsys):
     assert main(["validate", str(f)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and str(f) in err[0] and "imu.initial.tilt_sigma" in err[0] and "align" in err[0]
+
+
+def test_replicas_after_alignment_cancel_their_biases_at_rest():
+    """The nonlinear replicas (not the linear model) with the alignment's tilts, at rest for
+    10 min: a 1-mg accelerometer bias leaves < 1 % of the unaligned position error (measured
+    2.4 m against 1881 m), and of a 1 °/h gyro bias only the unobservable north component acts
+    (north velocity error < 20 % of the unaligned, east velocity error as unaligned within 20 %):
+    the sign of every alignment tilt matches the replicas' own error conventions."""
+    from pipeline.ins import montecarlo as M
+    from pipeline.spine import run_stage
+    from pipeline.states import STATE_NAMES
+    from tests.conftest import make_config
+
+    cfg = make_config(ins={"runs": 40, "vertical": "external"}, rate_hz=20.0, duration_s=600.0)
+    traj = run_stage("truth", cfg, {}).traj
+    iL, ivN, ivE = (STATE_NAMES.index(k) for k in ("dL", "dv_N", "dv_E"))
+
+    def end_std(imu, T):
+        return M.monte_carlo(traj, ErrorSources(imu=imu, alignment_s=T), cfg.ins, "strapdown").std[-1]
+
+    acc = ImuErrors(accel=SensorErrors(bias=RandomConstant(1e-3 * earth.G0_MPS2)))
+    assert end_std(acc, T_ALIGN)[iL] < 0.01 * end_std(acc, 0.0)[iL]
+    gyr = ImuErrors(gyro=SensorErrors(bias=RandomConstant(math.radians(1.0) / 3600.0)))
+    al, un = end_std(gyr, T_ALIGN), end_std(gyr, 0.0)
+    assert al[ivN] < 0.2 * un[ivN]
+    assert al[ivE] == pytest.approx(un[ivE], rel=0.2)

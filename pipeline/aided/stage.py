@@ -101,7 +101,7 @@ class AidedRecord(Record):
 
 def run(cfg, inputs, out=None, progress=None) -> AidedRecord:
     a = cfg.aiding
-    traj = inputs["truth"].traj
+    traj = inputs["truth"].nav  # the navigated part: from the end of an alignment, as the covariance
     sm = inputs["covariance"].step_model
     t_rel = sm.t_s - sm.t_s[0]
     windows = outage_windows(cfg, traj)
