@@ -466,8 +466,9 @@ def flight_reference(table) -> list[str]:
         "leaves the ground and `landing` (flare, touchdown, rollout to rest) returns to it. When the",
         "flight begins with `align`, the INS's initial tilt and heading errors follow from its own",
         "sensor errors over the alignment (`docs/alignment.md`). Tuned and tested gate to gate: `c172p`",
-        "and `737` (the `A320`'s approach saturates the elevator loop of our controller, and the `f16` is",
-        "not tuned on the ground); a touchdown above 3 m/s of sink stops the flight with an error.", "",
+        "and `737` (JSBSim's `A320` sums its pitch trim into the elevator, clipped at full deflection, and",
+        "cannot hold an approach below about 180 kt: trimmed level at 180 kt it needs 90 % of it; the `f16`",
+        "is not tuned on the ground); a touchdown above 3 m/s of sink stops the flight with an error.", "",
     ]
     ends = {"level": "duration", "climb": "altitude reached", "descent": "altitude reached",
             "turn": "heading change reached", "s_turn": "all reversals flown",
