@@ -304,7 +304,7 @@ def run(imu: ImuIncrements, sm, res, sources, runs: int, seed: int, output_inter
     mech = sm.config.mechanization
     vertical, tau = vertical_of(sm.config)
     oe = max(1, int(round(output_interval_s / imu.dt_s)))
-    inputs = rz.realize(sources, imu, runs, seed, where)
+    inputs = rz.realize(sources, imu, runs, seed, where, model=sm.config)  # an alignment's tilts as LinCov's P0
     pr = replica.prepare(imu, mech, inputs, vertical, tau, 2, oe)
     M = pr.M
     d = imu.decimation

@@ -167,7 +167,7 @@ def _imu(cfg, inputs):
 
     if "montecarlo" in inputs:
         return inputs["montecarlo"].imu
-    return im.synthesize(inputs["truth"].traj, cfg.ins.imu_rate_hz, where=f"{cfg.ins.where}.imu_rate_hz")
+    return im.synthesize(inputs["truth"].nav, cfg.ins.imu_rate_hz, where=f"{cfg.ins.where}.imu_rate_hz")
 
 
 def _position_errors(mc: fm.FilterMonteCarlo, truth) -> tuple[np.ndarray, np.ndarray]:
