@@ -213,7 +213,7 @@ def filter_run(mech, kb, upd, K, hcol, hval, rows_on, offs, baro_row, heading_ro
                 z[i] += offs[j, i]
         if baro_row >= 0 and rows_on[j, baro_row]:
             for i in range(ms):
-                if kind[i] == 6:  # the filter's baro-bias estimate corrects the baro altitude
+                if kind[i] == K_BARO_AIDING:  # the filter's baro-bias estimate corrects the baro altitude
                     z[baro_row] += comp[i]
         for i in range(p):
             Z[j, i] = z[i]
