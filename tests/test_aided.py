@@ -248,7 +248,9 @@ def test_bad_baro_aiding_one_line():
     for aiding, analysis, what in (({"baro_sigma_m": 1.0}, {"states": 8}, "analysis.states = 9"),
                                    ({"baro_sigma_m": 1.0}, {"states": 9, "baro_tau_s": 100.0}, "not both"),
                                    ({"baro_bias_sigma_m": 5.0}, {"states": 9}, "baro_sigma_m > 0"),
-                                   ({"baro_sigma_m": -1.0}, {"states": 9}, "baro_sigma_m")):
+                                   ({"baro_sigma_m": -1.0}, {"states": 9}, "baro_sigma_m"),
+                                   ({"heading_sigma_deg": -0.5}, {"states": 9}, "heading_sigma_deg"),
+                                   ({"heading_sigma_deg": 1.0, "heading_rate_hz": 0.0}, {"states": 9}, "heading_rate_hz")):
         with pytest.raises(UserError, match=what):
             make_config(aiding={"gnss_pos_sigma_m": 2.0, **aiding}, analysis=analysis)
 
