@@ -125,10 +125,12 @@ class AidedRecord(Record):
             {"name": f"aided Monte Carlo vs LinCov: NIS in its {100 * ac.BAND_LEVEL:g} % band (share of updates)",
              "unit": "-", "value": c.nis_fraction_in_band, "bound": ac.MIN_FRACTION_IN_BAND,
              "pass": c.nis_fraction_in_band >= ac.MIN_FRACTION_IN_BAND},
-            {"name": f"aided Monte Carlo vs LinCov: sample σ / LinCov σ at outage ends and checkpoints "
-                     f"(chi-square, {100 * c.states.confidence:g} % family-wise)", "unit": "-",
-             "value": float(r.max() if r.max() - 1 >= 1 - r.min() else r.min()), "bound": [lo, hi],
-             "pass": bool(c.states.ratio_ok.all())}]
+            {"name": f"aided Monte Carlo vs LinCov: largest sample σ / LinCov σ at outage ends and checkpoints "
+                     f"(≤ chi-square bound, {100 * c.states.confidence:g} % family-wise)", "unit": "-",
+             "value": float(r.max()), "bound": hi, "pass": bool(r.max() <= hi)},
+            {"name": f"aided Monte Carlo vs LinCov: smallest sample σ / LinCov σ at outage ends and checkpoints "
+                     f"(≥ chi-square bound, {100 * c.states.confidence:g} % family-wise)", "unit": "-",
+             "value": float(r.min()), "bound": lo, "pass": bool(r.min() >= lo)}]
 
     def seeds(self) -> dict:
         return {} if self.mc is None else {"aided_montecarlo": self.mc.seed}
