@@ -25,7 +25,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 os.environ.setdefault("JSBSIM_DEBUG", "0")
 
-from benchmarks.bench_lincov import STATIONARY  # noqa: E402
+from benchmarks.bench_lincov import aided_flight  # noqa: E402
 
 
 def _cpu_s() -> float:
@@ -67,31 +67,13 @@ def bundled(runs: int) -> None:
 
 
 def throughput(runs: int, minutes: float, kind: str) -> None:
-    from pipeline import config, scenario
     from pipeline.aided import filter_mc as fm
     from pipeline.aided import lincov as lc
-    from pipeline.aided.stage import outage_windows, schedule
-    from pipeline.flight.stage import record_of
-    from pipeline.flight.truth import make_truth
     from pipeline.ins import imu as im
     from pipeline.ins import realize as rz
     from pipeline.ins import replica
-    from pipeline.spine import run_stage
 
-    over = {"aiding.gnss_pos_sigma_m": 2.0, "aiding.outage_s": 60.0, "aiding.period_s": 180.0,
-            "imu.grade": "tactical", "analysis.step_s": 0.1, "analysis.budget": False}
-    if kind == "f16":
-        from benchmarks.flights import f16_flight
-
-        scn = scenario.apply_overrides(f16_flight(minutes), over)
-    else:
-        scn = scenario.apply_overrides(scenario.parse_text(STATIONARY.format(duration_s=60 * minutes),
-                                                           "stationary_bench.toml"), over)
-    cfg = config.resolve(scn)
-    truth = record_of(make_truth(scn), scn)
-    sm = run_stage("covariance", cfg, {"truth": truth}).step_model
-    windows = outage_windows(cfg, truth.traj)
-    meas, counts = schedule(sm.t_s - sm.t_s[0], 1.0, windows)
+    cfg, truth, sm, _, meas, counts = aided_flight(kind, minutes, {"analysis.step_s": 0.1, "analysis.budget": False})
     imu = im.synthesize(truth.traj, 0.0)
     small = lc.run(sm, cfg.sources, cfg.sources, meas, counts, (2.0, 2.0, 2.0), 0.0, budget=False)
     fm.run(imu, sm, small, cfg.sources, 2, 1, workers=1)  # compile outside the timing

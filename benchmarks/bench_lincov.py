@@ -40,35 +40,43 @@ def timed(fn, *args, **kw) -> float:
     return time.perf_counter() - t0
 
 
+def aided_flight(kind: str, minutes: float, overrides: dict | None = None):
+    """The benchmark flight (``stationary`` or the ``f16`` sequence, ``minutes`` long, 100 Hz) with
+    a tactical IMU and 1 Hz GNSS, 60 s outages every 180 s (plus ``overrides``): ``(cfg, truth,
+    step model, outage windows, measured, counts)``."""
+    from pipeline import config, scenario
+    from pipeline.aided.stage import outage_windows, schedule
+    from pipeline.flight.stage import record_of
+    from pipeline.flight.truth import make_truth
+    from pipeline.spine import run_stage
+
+    over = {"aiding.gnss_pos_sigma_m": 2.0, "aiding.outage_s": 60.0, "aiding.period_s": 180.0,
+            "imu.grade": "tactical", **(overrides or {})}
+    if kind == "f16":
+        from benchmarks.flights import f16_flight
+
+        scn = scenario.apply_overrides(f16_flight(minutes), over)
+    else:
+        scn = scenario.apply_overrides(scenario.parse_text(STATIONARY.format(duration_s=60 * minutes),
+                                                           "stationary_bench.toml"), over)
+    cfg = config.resolve(scn)
+    truth = record_of(make_truth(scn), scn)
+    sm = run_stage("covariance", cfg, {"truth": truth}).step_model
+    windows = outage_windows(cfg, truth.traj)
+    meas, counts = schedule(sm.t_s - sm.t_s[0], 1.0, windows)
+    return cfg, truth, sm, windows, meas, counts
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--minutes", type=float, default=60.0)
     ap.add_argument("--kind", choices=("stationary", "f16"), default="stationary")
     a = ap.parse_args(argv)
-    from pipeline import config, scenario
     from pipeline.aided import lincov as lc
-    from pipeline.aided.stage import outage_windows, schedule
-    from pipeline.flight.stage import record_of
-    from pipeline.flight.truth import make_truth
     from pipeline.model.covariance import propagate
-    from pipeline.spine import run_stage
 
-    aiding = {"aiding.gnss_pos_sigma_m": 2.0, "aiding.outage_s": 60.0, "aiding.period_s": 180.0,
-              "imu.grade": "tactical"}
-    if a.kind == "f16":
-        from benchmarks.flights import f16_flight
-
-        scn = scenario.apply_overrides(f16_flight(a.minutes), aiding)
-    else:
-        scn = scenario.apply_overrides(scenario.parse_text(STATIONARY.format(duration_s=60 * a.minutes),
-                                                           "stationary_bench.toml"), aiding)
-    cfg = config.resolve(scn)
-    truth = record_of(make_truth(scn), scn)
-    cov = run_stage("covariance", cfg, {"truth": truth})
-    sm = cov.step_model
+    cfg, truth, sm, windows, meas, counts = aided_flight(a.kind, a.minutes)
     t_cov = timed(propagate, sm, cfg.sources, cfg.analysis.step_s)
-    windows = outage_windows(cfg, truth.traj)
-    meas, counts = schedule(sm.t_s - sm.t_s[0], 1.0, windows)
     args = (sm, cfg.sources, cfg.sources, meas, counts, (2.0, 2.0, 2.0), 0.0)
     t_lin = timed(lc.run, *args, budget=False)
     t_bud = timed(lc.run, *args, budget=True)

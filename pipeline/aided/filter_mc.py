@@ -39,6 +39,7 @@ from pipeline.ins import platform as pf
 from pipeline.ins import realize as rz
 from pipeline.ins import replica
 from pipeline.ins import strapdown as sd
+from pipeline.ins.config import vertical_of
 from pipeline.ins.imu import NP, P_ABIAS, P_ASF, P_BARO, P_GBIAS, P_GSF, ImuIncrements
 from pipeline.ins.jitmath import JIT, C_e_n_sc, rotvec_to_dcm
 
@@ -259,15 +260,6 @@ class FilterMonteCarlo:
         return int(self.alive.sum())
 
 
-def vertical_of(model_config) -> tuple[str, float | None]:
-    """The replica's vertical channel that the linear model describes."""
-    if model_config.states == 8:
-        return "external", None
-    if model_config.baro_tau_s > 0:
-        return "baro", model_config.baro_tau_s
-    return "free", None
-
-
 def measurement_errors(seed: int, runs: int, res, baro=None) -> np.ndarray:
     """``(runs, E, p)`` measurement errors at the updates: ``σ w`` on every row (``σ`` of each
     update, epochs averaged), and on the baro row minus the altimeter's bias, a Gauss-Markov
@@ -282,16 +274,19 @@ def measurement_errors(seed: int, runs: int, res, baro=None) -> np.ndarray:
     if biased:
         tb = res.t_s[np.flatnonzero(res.measured)][on_b]
         phi = np.exp(-np.diff(tb) / baro.bias_tau_s)
-    for r in range(runs):
+    wb = np.empty((runs, len(on_b)))
+    for r in range(runs):  # each run's stream, in its documented order
         g = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(r, MEASUREMENT_CHILD))))
         out[r] = sig * g.standard_normal((E, p))
         if biased:
-            w = g.standard_normal(len(on_b))
-            b = np.empty(len(on_b))
-            b[0] = baro.bias_sigma_m * w[0]
-            for i in range(1, len(on_b)):  # per baro update, not per sample: cheap
-                b[i] = phi[i - 1] * b[i - 1] + baro.bias_sigma_m * np.sqrt(1.0 - phi[i - 1] ** 2) * w[i]
-            out[r, on_b, res.baro_row] -= b
+            wb[r] = g.standard_normal(len(on_b))
+    if biased:  # the bias' Gauss-Markov recursion over the baro updates, all runs at once
+        b = np.empty_like(wb)
+        b[:, 0] = baro.bias_sigma_m * wb[:, 0]
+        q = baro.bias_sigma_m * np.sqrt(1.0 - phi ** 2)
+        for i in range(1, len(on_b)):
+            b[:, i] = phi[i - 1] * b[:, i - 1] + q[i - 1] * wb[:, i]
+        out[:, on_b, res.baro_row] -= b
     return out
 
 
@@ -302,7 +297,8 @@ def run(imu: ImuIncrements, sm, res, sources, runs: int, seed: int, output_inter
     baro altimeter ``baro`` (:class:`pipeline.aided.lincov.Baro`) if the filter measures one."""
     n = sm.config.states
     mech = sm.config.mechanization
-    vertical, tau = vertical_of(sm.config)
+    vertical = vertical_of(sm.config)
+    tau = sm.config.baro_tau_s if vertical == "baro" else None
     oe = max(1, int(round(output_interval_s / imu.dt_s)))
     inputs = rz.realize(sources, imu, runs, seed, where, model=sm.config)  # an alignment's tilts as LinCov's P0
     pr = replica.prepare(imu, mech, inputs, vertical, tau, 2, oe)

@@ -84,33 +84,19 @@ def _metres(sm: StepModel):
 
 
 def measurement_matrix(sm: StepModel, k: int, m: int, vel: bool, metres: np.ndarray | None = None) -> np.ndarray:
-    """``H (p, m)`` of GNSS position north/east(/down) in metres (and NED velocity) at boundary k
-    (``metres``: :func:`_metres` of ``sm``, computed once by the caller)."""
-    n = sm.config.states
-    sc = (metres if metres is not None else _metres(sm))[k]
-    rows = []
-    for i, col in enumerate((3, 4)):
-        r = np.zeros(m)
-        r[col] = sc[i]
-        rows.append(r)
-    if n == 9:
-        r = np.zeros(m)
-        r[8] = -1.0
-        rows.append(r)
-    if vel:
-        for j in range(3 if n == 9 else 2):
-            r = np.zeros(m)
-            r[j] = 1.0
-            rows.append(r)
-    return np.array(rows)
+    """Dense ``H (p, m)`` of GNSS position north/east(/down) in metres (and NED velocity) at
+    boundary ``k``: the rows of :class:`Measurements` (``metres``: :func:`_metres` of ``sm``)."""
+    sc = (metres if metres is not None else _metres(sm))[k:k + 1]
+    hcol, hval = Measurements(sm.config.states, (1.0, 1.0, 1.0), 1.0 if vel else 0.0).matrices(sc, -1)
+    H = np.zeros((len(hcol), m))
+    for i in range(len(hcol)):
+        np.add.at(H[i], hcol[i], hval[0, i])
+    return H
 
 
 def noise_matrix(pos_sigma_m, vel_sigma_mps: float, n: int, count: int) -> np.ndarray:
     """``R`` matching :func:`measurement_matrix`; ``count`` GNSS epochs averaged into one update."""
-    d = list(np.square(pos_sigma_m[: (3 if n == 9 else 2)]))
-    if vel_sigma_mps > 0:
-        d += [vel_sigma_mps ** 2] * (3 if n == 9 else 2)
-    return np.diag(d) / max(count, 1)
+    return np.diag(np.square(Measurements(n, tuple(pos_sigma_m), vel_sigma_mps).sigma())) / max(count, 1)
 
 
 def embed(aug_part: Augmented, labels: tuple) -> tuple[np.ndarray, np.ndarray]:
@@ -184,7 +170,7 @@ def _update(P, Kg, hcol, hval, ar, S):
 
 
 @numba.njit(cache=True)
-def _kernel(At, Bt, dt_, Qnt, qt, bt, Af, Bf, df, Qnf, qf, bf, same, dts, P0t, P0f, active, hcol, hval_k,
+def _kernel(At, Bt, dt_, Qnt, qt, bt, Af, Bf, df, Qnf, qf, bf, same, dts, P0t, P0f, active, hcol, hcol_f, hval_k,
             rdiag, group, n_groups, tmap, n, Qn_parts, q_parts, has_q, P0_parts, budget):
     S = dts.shape[0]
     mt = n + dt_.shape[1]
@@ -265,10 +251,6 @@ def _kernel(At, Bt, dt_, Qnt, qt, bt, Af, Bf, df, Qnf, qf, bf, same, dts, P0t, P
             R = np.zeros((q, q))
             for i in range(q):
                 R[i, i] = rdiag[k, ar[i]]
-            hcol_f = hcol.copy()  # the filter's columns: the same states by label
-            for i in range(p):
-                for t in range(W):
-                    hcol_f[i, t] = tmap_inv_col(tmap, hcol[i, t], hval[i, t])
             Sf = _hph(Pf, hcol_f, hval, ar) + R
             St = _hph(Pt, hcol, hval, ar) + R
             HPf = _hp(Pf, hcol_f, hval, ar)
@@ -304,17 +286,6 @@ def _kernel(At, Bt, dt_, Qnt, qt, bt, Af, Bf, df, Qnf, qf, bf, same, dts, P0t, P
             for c in range(NP_):
                 out_c[c, k] = Pc[c, :n, :n]
     return out_t, pri_t, out_f, gains, Sf_all, St_all, out_c, pri_c
-
-
-@numba.njit(cache=True)
-def tmap_inv_col(tmap, col, val):
-    """The filter's index of truth state ``col`` (0 when the entry is unused, ``val == 0``)."""
-    if val == 0.0:
-        return 0
-    for a in range(tmap.shape[0]):
-        if tmap[a] == col:
-            return a
-    return 0
 
 
 @dataclass(frozen=True)
@@ -484,6 +455,8 @@ def run(sm: StepModel, truth: ErrorSources, filt: ErrorSources, measured: np.nda
                         heading.sigma_rad if heading is not None else 0.0)
     metres = _metres(sm)
     hcol, hval = meas.matrices(metres, mt - 1, heading.C_b_n if heading is not None else None)
+    finv = {int(t): a for a, t in enumerate(tmap) if t >= 0}  # truth state -> filter state (same label)
+    hcol_f = np.vectorize(lambda c: finv.get(int(c), 0), otypes=[np.int64])(hcol)  # unused entries: 0 (value 0)
     p = meas.p
     group = meas.group()
     active = np.zeros((S + 1, p), np.bool_)
@@ -527,7 +500,7 @@ def run(sm: StepModel, truth: ErrorSources, filt: ErrorSources, measured: np.nda
     Pt0, Pf0 = (at.P0, af.P0) if P0 is None else (np.array(P0, float), np.array(P0, float))
     out_t, pri_t, out_f, gains, Sf, St, out_c, pri_c = _kernel(
         st.A, st.B, st.d, st.Qn, st.q, st.bound, sf.A, sf.B, sf.d, sf.Qn, sf.q, sf.bound, same, dt,
-        np.ascontiguousarray(Pt0), np.ascontiguousarray(Pf0), active, hcol, hval, rdiag, group, n_groups,
+        np.ascontiguousarray(Pt0), np.ascontiguousarray(Pf0), active, hcol, hcol_f, hval, rdiag, group, n_groups,
         tmap, n, Qn_p, q_p, has_q, P0_p, budget)
     sc = metres
     P_NE_t = out_t[:, 3:5, 3:5] * sc[:, None, 0:2] * sc[:, 0:2, None]

@@ -12,12 +12,14 @@ the Monte Carlo reuses the free-inertial one's IMU and seed (run ``r`` has the s
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from pipeline.aided import consistency as ac
 from pipeline.aided import filter_mc as fm
 from pipeline.aided import lincov as lc
+from pipeline.ins.replica import position_error_m
 from pipeline.model.covariance import radial_quantile
 from pipeline.record import Record
 from pipeline.usererror import UserError
@@ -109,7 +111,7 @@ class AidedRecord(Record):
                                f"SeedSequence(seed, spawn_key=(run, {fm.MEASUREMENT_CHILD}))",
                 "mechanization": mc.mechanization, "vertical": mc.vertical,
                 "diverged": [int(r) for r in np.flatnonzero(~mc.alive)],
-                "sigma_horizontal_final_m": float(_rms_h(mc, self.truth)[-1])},
+                "sigma_horizontal_final_m": float(np.sqrt(np.mean(self.after_updates[0][mc.alive] ** 2, axis=0))[-1])},
             "consistency": None if self.consistency is None else self.consistency.to_metrics()}}
 
     def checks(self) -> list:
@@ -141,7 +143,17 @@ class AidedRecord(Record):
             return {}
         return {"aided_montecarlo_run_steps_per_s": mc.run_steps / mc.elapsed_s, "aided_montecarlo_s": mc.elapsed_s}
 
+    @cached_property
+    def after_updates(self) -> tuple[np.ndarray, np.ndarray]:
+        """The Monte Carlo's horizontal and vertical errors after the updates (:func:`_after_updates`),
+        computed once for the metrics and the arrays."""
+        return _after_updates(self.mc, self.truth)
+
     def arrays(self) -> dict:
+        return self._arrays
+
+    @cached_property
+    def _arrays(self) -> dict:  # the runner writes them, the exports take the aided solution: made once
         r = self.result
         a = {"t_s": r.t_s - r.t_s[0], "sigma_h_true_m": r.sigma_h_true_m,
              "sigma_h_filter_m": r.sigma_h_filter_m, "sigma_v_true_m": r.sigma_v_true_m,
@@ -151,7 +163,7 @@ class AidedRecord(Record):
         out = {"aided.npz": a}
         mc, c = self.mc, self.consistency
         if mc is not None:
-            hz, vt = _after_updates(mc, self.truth)
+            hz, vt = self.after_updates
             ok = mc.alive
             # RMS over runs, after the update at an output epoch that has one (as LinCov's σ)
             a.update({"mc_t_s": mc.t_s, "mc_rms_horizontal_m": np.sqrt(np.mean(hz[ok] ** 2, axis=0)),
@@ -172,18 +184,10 @@ def _imu(cfg, inputs):
     return im.synthesize(inputs["truth"].nav, cfg.ins.imu_rate_hz, where=f"{cfg.ins.where}.imu_rate_hz")
 
 
-def _position_errors(mc: fm.FilterMonteCarlo, truth) -> tuple[np.ndarray, np.ndarray]:
-    """Horizontal and vertical position errors ``(R, K)`` of the Monte Carlo runs, m."""
-    from pipeline.ins.replica import position_error_m
-
-    return position_error_m(mc.err, truth, mc.out_every)
-
-
 def _after_updates(mc: fm.FilterMonteCarlo, truth) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_position_errors` with the errors just after the update at each output epoch that
-    has one (the outputs hold those just before): comparable with LinCov's σ after updates."""
-    from pipeline.ins.replica import position_error_m
-
+    """Horizontal and vertical position errors ``(R, K)`` of the runs, m, with the errors just after
+    the update at each output epoch that has one (the outputs hold those just before): comparable
+    with LinCov's σ after updates."""
     err = mc.err.copy()
     k = np.rint(mc.update_t_s / (mc.t_s[1] - mc.t_s[0])).astype(int) if len(mc.t_s) > 1 else np.zeros(0, int)
     on = (k < len(mc.t_s)) & (np.abs(mc.t_s[np.minimum(k, len(mc.t_s) - 1)] - mc.update_t_s) < 1e-6)
@@ -193,11 +197,6 @@ def _after_updates(mc: fm.FilterMonteCarlo, truth) -> tuple[np.ndarray, np.ndarr
         post[..., 8] = np.nan
     err[:, k[on]] = post[:, on]
     return position_error_m(err, truth, mc.out_every)
-
-
-def _rms_h(mc, truth) -> np.ndarray:
-    hz, _ = _after_updates(mc, truth)
-    return np.sqrt(np.mean(hz[mc.alive] ** 2, axis=0))
 
 
 def aided_solution(rec: "AidedRecord") -> dict:
@@ -253,7 +252,7 @@ def run(cfg, inputs, out=None, progress=None) -> AidedRecord:
         cons = ac.check(mc, res, windows, cfg.ins.confidence)
     outages = [outage_metrics(res, traj, t_rel, w) for w in windows]
     if mc is not None:
-        hz, vt = _position_errors(mc, truth_imu)
+        hz, vt = position_error_m(mc.err, truth_imu, mc.out_every)  # before any update: the outage ends
         for o in outages:
             o.update(outage_mc_metrics(mc, hz, vt, o))
     budget = {}

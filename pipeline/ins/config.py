@@ -94,6 +94,12 @@ class InsConfig:
                                               "on_divergence", "confidence")}
 
 
+def vertical_of(model: ModelConfig) -> str:
+    """The replicas' vertical channel that a linear model describes: 8 states → external, 9 → free,
+    9 with a baro loop → baro (the inverse of :meth:`InsConfig.model_config`)."""
+    return "external" if model.states == 8 else "baro" if model.baro_tau_s > 0 else "free"
+
+
 def cores() -> int:
     """CPU cores this process may use."""
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
@@ -107,7 +113,7 @@ def parse_ins_section(table: dict, where: str = "ins", analysis: AnalysisConfig 
     if d["mechanization"] is None:
         d["mechanization"] = model.mechanization
     if d["vertical"] is None:
-        d["vertical"] = "external" if model.states == 8 else "baro" if model.baro_tau_s > 0 else "free"
+        d["vertical"] = vertical_of(model)
     if d["vertical"] != "baro":
         d["baro_tau_s"] = None
     elif d["baro_tau_s"] is None:
